@@ -2,11 +2,14 @@
 
 States and transitions are class-level data (STATES, TRANSITIONS), the machine processes events
 queued, an exception in a callback goes to one hook (logged, turned into a ChartError command
-for the runner), and every state change is logged with job, level, task and agent.
+for the runner), every state change is logged with job, level, task and agent, and a trigger
+the chart does not take in its state (no transition from it, or every guard false) is counted
+per trigger and logged: never silently dropped.
 """
 
 from __future__ import annotations
 
+from collections import Counter
 from typing import Any, ClassVar
 
 import structlog
@@ -38,12 +41,13 @@ class Chart:
         self.agent: str | None = None
         self._log = structlog.get_logger(f"statecharts.{self.NAME}")
         self._before: dict[str, Any] = {}  # the context before the running transition
+        self.ignored: Counter[str] = Counter()  # trigger -> times the chart did not take it
         self.machine = HierarchicalMachine(
             model=self, states=self.STATES, transitions=self.TRANSITIONS,
             initial=self.INITIAL, queued=True, send_event=True, auto_transitions=False,
             ignore_invalid_triggers=True, on_exception=self._on_exception,
             before_state_change=self._snapshot, after_state_change=self._log_transition,
-            name=self.NAME,
+            finalize_event=self._count_ignored, name=self.NAME,
         )
 
     def emit(self, command: Any) -> None:
@@ -70,6 +74,18 @@ class Chart:
         self._log.info("transition", chart=self.NAME, trigger=name,
                        source=event.transition.source, dest=event.transition.dest or "(internal)",
                        state=self.state, t=round(self.now, 3), **ctx)
+
+    def _count_ignored(self, event: Any) -> None:
+        """A trigger that moved nothing: counted and logged with the chart's context (the
+        machine's `ignore_invalid_triggers` would otherwise drop it without a word)."""
+        if event.result or event.error is not None or event.event is None:
+            return
+        name = event.event.name
+        self.ignored[name] += 1
+        why = "no transition from this state" if event.transition is None else "guards false"
+        self._log.info("trigger ignored", chart=self.NAME, trigger=name, state=self.state,
+                       why=why, count=self.ignored[name], t=round(self.now, 3),
+                       **self.context())
 
     def _on_exception(self, event: Any) -> None:
         err = event.error

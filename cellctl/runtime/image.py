@@ -49,6 +49,8 @@ class ScanSnapshot:
     outputs: OutputImage
     states: dict[str, str] = field(default_factory=dict)  # chart -> state
     waiting: dict[str, str] = field(default_factory=dict)  # agent -> why it waits
+    # chart -> trigger -> times ignored so far in the shift (a chart that drops events shows it)
+    ignored: dict[str, dict[str, int]] = field(default_factory=dict)
 
 
 def snapshot_json(s: ScanSnapshot) -> dict[str, Any]:
@@ -65,4 +67,5 @@ def snapshot_json(s: ScanSnapshot) -> dict[str, Any]:
             "outputs": {"commands": [item(c) for c in s.outputs.commands],
                         "display": s.outputs.display,
                         "replies": [item(r) for r in s.outputs.replies]},
-            "states": dict(s.states), "waiting": dict(s.waiting)}
+            "states": dict(s.states), "waiting": dict(s.waiting),
+            "ignored": {c: dict(n) for c, n in s.ignored.items()}}

@@ -301,7 +301,7 @@ class ScanRunner:
         self.world.write(out)
         if self._input is not None:
             self.snapshots.append(ScanSnapshot(self._input, out, self._states(),
-                                               self.cellchart.waiting()))
+                                               self.cellchart.waiting(), self._ignored()))
 
     def _cell_command(self, c: Any, now: float) -> None:
         if isinstance(c, PlanJob):
@@ -331,6 +331,11 @@ class ScanRunner:
     def _states(self) -> dict[str, str]:
         return {"human": self.human.state, "robot": self.robot.state,
                 "cell": self.cellchart.state}
+
+    def _ignored(self) -> dict[str, dict[str, int]]:
+        """Each chart's ignored triggers so far (only the charts that ignored any)."""
+        charts = {"human": self.human, "robot": self.robot, "cell": self.cellchart}
+        return {n: dict(c.ignored) for n, c in charts.items() if c.ignored}
 
     # SIGTERM -------------------------------------------------------------------------------
     def request_stop(self, mode: str) -> None:
