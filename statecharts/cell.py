@@ -62,15 +62,23 @@ class CellChart(Chart):
          "conditions": "plan_ok", "after": "start_job"},
         {"trigger": "planned", "source": "job_planning", "dest": "fault",
          "unless": "plan_ok", "after": "plan_failed"},
-        {"trigger": "scan", "source": "job_level", "dest": None, "after": "run_scan"},
+        # the level loop: the scheduler's decisions (ex_.LevelStarted, JobDone, Fault) and the
+        # holds arrive as these triggers; `scan` runs one step of Alg. 1 in the state it is in
         {"trigger": "scan", "source": "job_planning", "dest": None, "after": "refuse_all"},
-        {"trigger": "scan", "source": "job_paused", "dest": None, "after": "run_scan"},
+        {"trigger": "scan", "source": ["job_level", "job_paused"], "dest": None,
+         "after": "run_scan"},
+        {"trigger": "scan", "source": "job_rest", "dest": None, "after": "run_rest"},
+        {"trigger": "level_started", "source": "job_level", "dest": "job_level",
+         "after": "log_level"},
+        {"trigger": "level_started", "source": "job_paused", "dest": "job_paused",
+         "after": "log_level"},
         {"trigger": "pause", "source": "job_level", "dest": "job_paused"},
         {"trigger": "resume", "source": "job_paused", "dest": "job_level"},
-        {"trigger": "rest", "source": "job_level", "dest": "job_rest"},
-        {"trigger": "scan", "source": "job_rest", "dest": None, "after": "run_rest"},
-        {"trigger": "job_done", "source": ["job_level", "job_paused", "job_rest"],
-         "dest": "job_end"},
+        {"trigger": "job_done", "source": ["job_level", "job_paused"], "dest": "job_rest",
+         "conditions": "pause_planned", "after": "start_rest"},
+        {"trigger": "job_done", "source": ["job_level", "job_paused"], "dest": "job_end",
+         "unless": "pause_planned"},
+        {"trigger": "rest_over", "source": "job_rest", "dest": "job_end"},
         {"trigger": "evaluate", "source": "job_end", "dest": "job_quality",
          "after": "update_quality"},
         {"trigger": "next_job", "source": "job_quality", "dest": "job_planning",
@@ -79,6 +87,9 @@ class CellChart(Chart):
          "unless": "more_jobs", "after": "end_shift"},
         {"trigger": "fail", "source": ["idle", "job"], "dest": "fault", "after": "record_fault"},
     ]
+    # the scheduler's decisions that move the level loop: triggers of the machine
+    LOOP: ClassVar[dict[type, str]] = {ex_.LevelStarted: "level_started",
+                                       ex_.JobDone: "job_done", ex_.Fault: "fail"}
 
     def __init__(self, cell: Cell, *, reschedule: bool = True,
                  state: JobQualityState | None = None) -> None:
@@ -131,7 +142,8 @@ class CellChart(Chart):
         self.plan = plan
         self.t0, self.started, self.work = self.now, {}, []
         self.emit(JobStarted(plan.job, self.position + 1, plan, self.now))
-        self._fault(f"job {plan.job}: no plan ({plan.status}): {plan.reason or 'no reason'}")
+        self._record_fault(f"job {plan.job}: no plan ({plan.status}): "
+                           f"{plan.reason or 'no reason'}", None)
 
     def start_job(self, event: Any) -> None:
         plan: Plan = event.kwargs["plan"]
@@ -274,46 +286,72 @@ class CellChart(Chart):
         return sum(w.duration for w in self.work) / nominal if nominal > 0 else 1.0
 
     def _act(self, a: Any) -> None:
-        if isinstance(a, ex_.Answer):
-            self.emit(Reply(a, self.now, self.level))
-            if a.accepted and a.message.kind == "done" and a.message.source is Agent.HUMAN:
-                start = self.started.pop(a.task, self.now)
-                self.work.append(HumanWork(a.task or "", a.message.time - start))
-                self.emit(Directive(Finish(a.task or "", a.message.time, self.level)))
-        elif isinstance(a, ex_.Assign):
-            self.task, self.agent = a.task, a.agent.value
-            if a.agent is Agent.HUMAN:
-                self.started[a.task] = self.now
-            self.emit(Directive(a))
-        elif isinstance(a, ex_.Withdraw):
-            self.started.pop(a.task, None)
-            self.emit(Directive(a))
-        elif isinstance(a, ex_.AbortRobot | ex_.HomeRobot):
-            self.emit(Directive(a))
-        elif isinstance(a, ex_.Rescheduled):
-            self._log.info("reschedule", tasks=list(a.tasks), returned=list(a.returned),
-                           t_res=round(a.t_res, 3), window=round(a.window, 3), **self.context())
-            self.emit(Rescheduled(a.tasks, a.level, a.t_res, a.window, self.now, a.returned))
-        elif isinstance(a, ex_.WentAhead):
-            self._log.info("went ahead", moved=list(a.tasks), by=a.why, **self.context())
-        elif isinstance(a, ex_.LevelStarted):
-            self.level = a.level
-            self._log.info("level", **self.context())
+        """One scheduler action: a loop decision becomes a trigger of the machine (queued
+        behind this scan's step); the others are relayed to the agents and the trail now."""
+        if isinstance(a, ex_.LevelStarted):
+            self.level = a.level  # what the rest of this step's actions are about
             if self.panel_lost is not None:
                 self._hold("panel")
-        elif isinstance(a, ex_.JobDone):
-            end = planned_pause_end(self.plan, self.cell) if self.plan else None
-            until = None if end is None else self.t0 + end
-            if until is not None and until > self.now + 1e-9:
-                self.rest_until = until
-                self._log.info("pause", until=round(until - self.t0, 3), **self.context())
-                self.emit(Rest(self.now, until))
-                self.rest()
-            else:
-                self.job_done()
-        elif isinstance(a, ex_.Fault):
-            self.task = a.task
-            self._fault(a.reason, a.task)
+        trigger = self.LOOP.get(type(a))
+        if trigger is not None:
+            self.trigger(trigger, action=a)
+            return
+        relay = getattr(self, self.RELAY[type(a)])
+        relay(a)
+
+    RELAY: ClassVar[dict[type, str]] = {
+        ex_.Answer: "_answer", ex_.Assign: "_assign", ex_.Withdraw: "_withdraw",
+        ex_.AbortRobot: "_direct", ex_.HomeRobot: "_direct",
+        ex_.Rescheduled: "_rescheduled", ex_.WentAhead: "_went_ahead"}
+
+    def _answer(self, a: ex_.Answer) -> None:
+        self.emit(Reply(a, self.now, self.level))
+        if a.accepted and a.message.kind == "done" and a.message.source is Agent.HUMAN:
+            start = self.started.pop(a.task, self.now)
+            self.work.append(HumanWork(a.task or "", a.message.time - start))
+            self.emit(Directive(Finish(a.task or "", a.message.time, self.level)))
+
+    def _assign(self, a: ex_.Assign) -> None:
+        self.task, self.agent = a.task, a.agent.value
+        if a.agent is Agent.HUMAN:
+            self.started[a.task] = self.now
+        self.emit(Directive(a))
+
+    def _withdraw(self, a: ex_.Withdraw) -> None:
+        self.started.pop(a.task, None)
+        self.emit(Directive(a))
+
+    def _direct(self, a: ex_.AbortRobot | ex_.HomeRobot) -> None:
+        self.emit(Directive(a))
+
+    def _rescheduled(self, a: ex_.Rescheduled) -> None:
+        self._log.info("reschedule", tasks=list(a.tasks), returned=list(a.returned),
+                       t_res=round(a.t_res, 3), window=round(a.window, 3), **self.context())
+        self.emit(Rescheduled(a.tasks, a.level, a.t_res, a.window, self.now, a.returned))
+
+    def _went_ahead(self, a: ex_.WentAhead) -> None:
+        self._log.info("went ahead", moved=list(a.tasks), by=a.why, **self.context())
+
+    # the level loop's callbacks -------------------------------------------------------------
+    def log_level(self, event: Any) -> None:
+        self._log.info("level", **self.context())
+
+    def _pause_until(self) -> float | None:
+        """When the plan's pause ends, in cell seconds (None: the plan holds no pause)."""
+        end = planned_pause_end(self.plan, self.cell) if self.plan else None
+        return None if end is None else self.t0 + end
+
+    def pause_planned(self, event: Any) -> bool:
+        """The job may not end yet: the plan's c is still ahead (DESIGN §3.4)."""
+        until = self._pause_until()
+        return until is not None and until > self.now + 1e-9
+
+    def start_rest(self, event: Any) -> None:
+        until = self._pause_until()
+        assert until is not None
+        self.rest_until = until
+        self._log.info("pause", until=round(until - self.t0, 3), **self.context())
+        self.emit(Rest(self.now, until))
 
     def run_rest(self, event: Any) -> None:
         """The plan's pause (an average metric's bound): messages answered, no work."""
@@ -321,22 +359,22 @@ class CellChart(Chart):
         self._step(replace(inp, hold=True))
         if self.rest_until is not None and self.now >= self.rest_until - 1e-9:
             self.rest_until = None
-            self.job_done()
+            self.rest_over()
 
-    def _fault(self, reason: str, task: str | None = None) -> None:
+    def record_fault(self, event: Any) -> None:
+        """The cell stops: the scheduler's Fault (kwarg `action`) or a runner's `fail`
+        (kwarg `reason`: a stall, a chart error)."""
+        a = event.kwargs.get("action")
+        if a is not None:
+            self.task = a.task
+        reason = a.reason if a is not None else event.kwargs.get("reason", "fault")
+        self._record_fault(reason, None if a is None else a.task)
+
+    def _record_fault(self, reason: str, task: str | None) -> None:
         self.fault_reason = reason
         self._emit_fault(reason, task)
         self.emit(Directive(Halt()))
-        if self.state != "fault":
-            self.fail(reason=reason)
-
-    def record_fault(self, event: Any) -> None:
-        reason = event.kwargs.get("reason", "fault")
         self._log.error("fault", reason=reason, **self.context())
-        if self.fault_reason is None:
-            self.fault_reason = reason
-            self._emit_fault(reason, None)
-            self.emit(Directive(Halt()))
 
     def _emit_fault(self, reason: str, task: str | None) -> None:
         """CellFault with updateJQ over the human's work finished before the fault (a task
