@@ -121,12 +121,12 @@ class CellChart(Chart):
     @property
     def wake_at(self) -> float | None:
         """When the plan's pause ends (the runner must scan then)."""
-        return self.rest_until if self.state == "job_rest" else None
+        return self.rest_until if self.is_job_rest() else None
 
     @property
     def live(self) -> bool:
         """Reschedule would run this scan: the runner must not skip scans now."""
-        return (self.reschedule and self.state == "job_level" and self.ex is not None
+        return (self.reschedule and self.is_job_level() and self.ex is not None
                 and self.ctx is not None and reschedule_live(self.ex, self.ctx, self.policy))
 
     # callbacks ----------------------------------------------------------------------------
@@ -204,15 +204,15 @@ class CellChart(Chart):
 
     def waiting(self) -> dict[str, str]:
         """Why each agent without a task in hand waits (the scan's snapshot says it)."""
-        if self.state == "job_planning":
+        if self.is_job_planning():
             return {a.value: f"planning job {self.job}" for a in Agent}
-        if self.state == "job_paused":
+        if self.is_job_paused():
             why = ", ".join(sorted(self.holds)) + (f" ({self.panel_lost})"
                                                    if self.panel_lost else "")
             return {a.value: f"paused: {why}" for a in Agent}
-        if self.state == "job_rest":
+        if self.is_job_rest():
             return {a.value: "the plan's pause" for a in Agent}
-        if self.state == "fault":
+        if self.is_fault():
             return {a.value: f"fault: {self.fault_reason}" for a in Agent}
         if self.ex is None or self.ctx is None or self.ex.done:
             return {}
@@ -232,15 +232,15 @@ class CellChart(Chart):
     @property
     def display(self) -> str:
         """What the panel's cell state shows: planning, running, paused, rest, fault, idle."""
-        if self.state == "job_planning":
+        if self.is_job_planning():
             return "planning"
-        if self.state == "job_paused":
+        if self.is_job_paused():
             return "paused"
-        if self.state == "job_rest":
+        if self.is_job_rest():
             return "rest"
-        if self.state == "fault":
+        if self.is_fault():
             return "fault"
-        return "running" if self.state.startswith("job") else "idle"
+        return "running" if self.is_job(allow_substates=True) else "idle"
 
     def resume_job(self, event: Any) -> None:
         """A shift resumed from the journal: the job under way goes on from the execution
@@ -265,7 +265,7 @@ class CellChart(Chart):
         inp: ScanInputs = event.kwargs["inputs"]
         own = [m for m in inp.messages if m.kind == "cleared"]
         msgs = tuple(m for m in inp.messages if m.kind != "cleared")
-        self._step(replace(inp, messages=msgs, hold=self.state == "job_paused",
+        self._step(replace(inp, messages=msgs, hold=self.is_job_paused(),
                            pause_at_boundary=self.panel_lost is not None))
         if any(m.kind == "interrupted" for m in msgs):
             self._hold("interrupted")

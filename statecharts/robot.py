@@ -1,8 +1,10 @@
 """The robot's statechart: the UR10e's task handshake as the controller drives it.
 
-Executing has two substates (running, and paused by a protective stop); an abort is always
-followed by homing (T_home); a failure or a timeout becomes the robot's delegate message M_R and
-the robot waits (failed) for the cell's decision: home, or halt when the cell faults. An
+Executing has two substates (running, and paused by a protective stop); an abort the cell asked
+for (aborting) is always followed by homing (T_home); a task aborted because it ran past its
+timeout (overdue) and a failure become the robot's delegate message M_R and the robot waits
+(failed) for the cell's decision: home, or halt when the cell faults. Why an abort is under
+way is the state, not a flag a guard reads. An
 emergency stop interrupts the task (it is redone after the stop clears and the robot homes).
 Timeouts are scan-clock timers owned by the runner and arrive here as `timeout` events.
 """
@@ -25,24 +27,22 @@ class RobotChart(Chart):
     STATES: ClassVar[list[Any]] = [
         "off", "idle",
         {"name": "executing", "children": ["running", "pstop"], "initial": "running"},
-        "aborting", "failed", "homing", "estop", "halted",
+        "aborting", "overdue", "failed", "homing", "estop", "halted",
     ]
     TRANSITIONS: ClassVar[list[dict[str, Any]]] = [
         {"trigger": "begin", "source": "off", "dest": "idle"},
         {"trigger": "execute", "source": "idle", "dest": "executing", "after": "send_execute"},
         {"trigger": "finished", "source": "executing", "dest": "idle", "after": "report_done"},
         # an abort that came after the task's end: the robot keeps "done" (DESIGN §7.1)
-        {"trigger": "finished", "source": "aborting", "dest": "idle", "after": "report_done"},
+        {"trigger": "finished", "source": ["aborting", "overdue"], "dest": "idle",
+         "after": "report_done"},
         {"trigger": "failed", "source": "executing", "dest": "failed",
          "after": "report_failed"},
-        {"trigger": "timeout", "source": "executing", "dest": "aborting",
-         "before": "mark_timeout", "after": "send_abort"},
-        {"trigger": "abort", "source": "executing", "dest": "aborting",
-         "before": "mark_abort", "after": "send_abort"},
-        {"trigger": "aborted", "source": "aborting", "dest": "failed",
-         "conditions": "timed_out", "after": "report_timeout"},
+        {"trigger": "timeout", "source": "executing", "dest": "overdue", "after": "send_abort"},
+        {"trigger": "abort", "source": "executing", "dest": "aborting", "after": "send_abort"},
+        {"trigger": "aborted", "source": "overdue", "dest": "failed", "after": "report_timeout"},
         {"trigger": "aborted", "source": "aborting", "dest": "homing",
-         "unless": "timed_out", "after": "aborted_then_home"},
+         "after": "aborted_then_home"},
         {"trigger": "home", "source": ["failed", "idle"], "dest": "homing",
          "after": "send_home"},
         {"trigger": "homed", "source": "homing", "dest": "idle", "after": "report_homed"},
@@ -51,29 +51,36 @@ class RobotChart(Chart):
         {"trigger": "cleared", "source": "executing_pstop", "dest": "executing_running"},
         {"trigger": "emergency_stop", "source": "executing", "dest": "estop",
          "after": "report_interrupted"},
-        {"trigger": "emergency_stop", "source": ["idle", "aborting", "failed"], "dest": "estop"},
+        {"trigger": "emergency_stop", "source": ["idle", "aborting", "overdue", "failed"],
+         "dest": "estop"},
         {"trigger": "emergency_stop", "source": "homing", "dest": "estop",
          "after": "home_interrupted"},
         {"trigger": "cleared", "source": "estop", "dest": "homing",
          "after": ["report_cleared", "send_home"]},
-        {"trigger": "halt", "source": ["off", "idle", "executing", "aborting", "failed",
-                                       "homing", "estop"], "dest": "halted"},
+        {"trigger": "halt", "source": ["off", "idle", "executing", "aborting", "overdue",
+                                       "failed", "homing", "estop"], "dest": "halted"},
         {"trigger": "end", "source": "idle", "dest": "off"},
     ]
 
     def __init__(self) -> None:
         super().__init__()
         self.agent = Agent.ROBOT.value
-        self.why = ""
 
     @property
     def ready(self) -> bool:
         """Free for a new command: idle, not homing, not stopped."""
-        return self.state == "idle"
+        return self.is_idle()
 
-    # guards -------------------------------------------------------------------------------
-    def timed_out(self, event: Any) -> bool:
-        return self.why == "timeout"
+    @property
+    def moving(self) -> bool:
+        """The robot's motion goes on (running a task or homing; not paused, not stopped)."""
+        return self.is_executing_running() or self.is_homing()
+
+    @property
+    def safe(self) -> bool:
+        """Nothing in motion and nothing to wait for: a service stop may complete."""
+        return (self.is_idle() or self.is_off() or self.is_halted() or self.is_failed()
+                or self.is_estop())
 
     def _t(self, event: Any) -> float:
         """When the world says it happened (scan time if it did not say)."""
@@ -83,7 +90,6 @@ class RobotChart(Chart):
     def send_execute(self, event: Any) -> None:
         self.task = event.kwargs["task"]
         self.level = event.kwargs.get("level", self.level)
-        self.why = ""
         self.emit(RobotCommand("execute", self.task))
         self.emit(TaskStarted(Agent.ROBOT, self.task, self.now))
 
@@ -96,12 +102,6 @@ class RobotChart(Chart):
         self.emit(TaskEnded(Agent.ROBOT, self.task or "", self._t(event), "failed"))
         self.emit(Notify(Message(Agent.ROBOT, "delegate", self.task, self._t(event),
                                  why=str(fault))))
-
-    def mark_timeout(self, event: Any) -> None:
-        self.why = "timeout"
-
-    def mark_abort(self, event: Any) -> None:
-        self.why = event.kwargs.get("why", "abort")
 
     def send_abort(self, event: Any) -> None:
         self.emit(RobotCommand("abort", self.task))

@@ -208,9 +208,9 @@ def _operate(ctl: Any, panel: _Panel, n: int, result: dict[str, Any]) -> None:
         _wait(lambda: robot_idle() and shown().robot_task == 0, 10.0)
     result["presses"] = presses
     _wait(lambda: shown().cell_state == CellState.PLANNING and shown().job == 2 or
-          ctl.runner.cellchart.state == "job_planning", 60.0)
+          ctl.runner.cellchart.is_job_planning(), 60.0)
     t0, scans0 = time.monotonic(), len(ctl.runner.stats.lateness)
-    _wait(lambda: ctl.runner.cellchart.state != "job_planning", 30.0)
+    _wait(lambda: not ctl.runner.cellchart.is_job_planning(), 30.0)
     t1 = time.monotonic()
     late = list(ctl.runner.stats.lateness)[scans0:]
     result.update(plan_s=t1 - t0, late=late, window=(t0, t1))

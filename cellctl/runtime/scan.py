@@ -49,7 +49,6 @@ from statecharts.robot import HOME, RobotChart
 
 Planner = Callable[[Cell, str, JobQualityState], Plan]
 ROBOT_TIMER = "robot_task"
-_MOVING = ("executing_running", "homing")  # states in which the robot's motion goes on
 _log = logs.get_logger("cellctl.runtime.scan")
 
 
@@ -239,7 +238,7 @@ class ScanRunner:
     def _inputs(self, now: float, notes: list[ex_.Message]) -> ScanInputs:
         est = None
         h = self._started.get(Agent.HUMAN)
-        if self.human.state == "working" and h is not None:
+        if self.human.is_working() and h is not None:
             task, start = h
             nominal = self.cell.tasks[task].time(Agent.HUMAN)
             est = (task, self.monitor.remaining(task, nominal, now - start))
@@ -248,7 +247,7 @@ class ScanRunner:
         if r is not None and not self.robot.ready:
             task, start = r
             nominal = self.home_time if task == HOME else self.cell.tasks[task].time(Agent.ROBOT)
-            stopped = self._stopped_since is not None or self.robot.state not in _MOVING
+            stopped = self._stopped_since is not None or not self.robot.moving
             rem = robot_remaining(nominal, now - start - self._stopped_s, stopped=stopped)
         return ScanInputs(messages=tuple(notes), robot_ready=self.robot.ready,
                           human_estimate=est, robot_remaining=rem)
@@ -350,9 +349,9 @@ class ScanRunner:
         if self.stopping is None or self.stopped:
             return
         self.cellchart.hold_for_stop()
-        if self.stopping == "abort" and self.robot.state.startswith("executing"):
+        if self.stopping == "abort" and self.robot.is_executing(allow_substates=True):
             self.robot.abort(why="stop")
-        if self.robot.state in ("idle", "off", "halted", "failed", "estop"):
+        if self.robot.safe:
             self.stopped = True
 
     def _directive(self, a: Any) -> None:
