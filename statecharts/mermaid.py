@@ -2,6 +2,13 @@
 
 Drawn from the same data the machine is built from, so the diagram cannot drift from the chart.
 Nested states become composite states; ids join the path with underscores.
+
+Why not transitions' own drawer (`GraphMachine(graph_engine="mermaid")`, 0.9.3 installed): it
+merges the triggers between two states into one label (`timeout | abort`), styles the one
+model's active state (`Class … s_active` lines, not a static chart), and has open bugs with
+nested charts (pytransitions#706: edges without labels dropped; #708: unsafe ids). Ours draws
+one line per transition, which `tests/execution/test_diagram_machine.py` checks against the
+running machine.
 """
 
 from __future__ import annotations
