@@ -10,7 +10,7 @@ infeasible plan puts the cell in fault, with the reason.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import Any, ClassVar
 
 from cellctl.core.jobquality import HumanWork, update_state
@@ -32,17 +32,9 @@ from statecharts.commands import (
     Released,
     Reply,
     Rescheduled,
+    Rest,
     ShiftEnded,
 )
-
-
-@dataclass(frozen=True)
-class Rest:
-    """The plan's pause begins (DESIGN §3.4): the human rests until `until` (cell seconds);
-    the job ends then. The timeline records it as task "pause" (record.py)."""
-
-    time: float
-    until: float
 
 
 class CellChart(Chart):

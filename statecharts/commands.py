@@ -118,6 +118,15 @@ class Rescheduled:
 
 
 @dataclass(frozen=True)
+class Rest:
+    """The plan's pause begins (DESIGN §3.4): the human rests until `until` (cell seconds);
+    the job ends then. The timeline records it as task "pause" (record.py)."""
+
+    time: float
+    until: float
+
+
+@dataclass(frozen=True)
 class CellFault:
     """The cell stopped in fault. `state`/`metrics`: updateJQ over the work done in the job up
     to the fault (None when no job was under way), so the record is not the previous job's."""

@@ -14,7 +14,6 @@ from __future__ import annotations
 from typing import Any
 
 from cellctl.core.model import Agent, Cell, JobQualityState, MetricState
-from statecharts.cell import Rest
 from statecharts.commands import (
     CellFault,
     Held,
@@ -24,6 +23,7 @@ from statecharts.commands import (
     Released,
     Reply,
     Rescheduled,
+    Rest,
     RobotCommand,
     ShiftEnded,
     TaskEnded,
