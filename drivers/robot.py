@@ -38,7 +38,7 @@ from drivers.robot_events import (
     CommandLost,
     CommandTaken,
     FaultKind,
-    RobotCommand,
+    Handshake,
     RobotConnected,
     RobotDisconnected,
     RobotEvent,
@@ -66,9 +66,9 @@ class RobotDriver(ABC):
         self.state = RobotState()
         self.connected = False
         self._events: list[RobotEvent] = []
-        self._queued: RobotCommand | None = None  # waiting to be written
-        self._inflight: RobotCommand | None = None  # written, not finished
-        self._aborted: RobotCommand | None = None  # the command an abort in flight stops
+        self._queued: Handshake | None = None  # waiting to be written
+        self._inflight: Handshake | None = None  # written, not finished
+        self._aborted: Handshake | None = None  # the command an abort in flight stops
         self._hb_value: int | None = None
         self._hb_changed = 0.0
         self._hb_ticks = 0  # heartbeat changes seen since the (re)connect
@@ -112,24 +112,24 @@ class RobotDriver(ABC):
         return from_registers
 
     # --- the controller's side ---------------------------------------------------------------
-    def execute(self, program: int, job: int) -> RobotCommand:
+    def execute(self, program: int, job: int) -> Handshake:
         """Ask for a task's program; written as soon as the robot is ready."""
-        return self._queue(RobotCommand(ur.Command.EXECUTE, program, job))
+        return self._queue(Handshake(ur.Command.EXECUTE, program, job))
 
-    def home(self, program: int, job: int) -> RobotCommand:
-        return self._queue(RobotCommand(ur.Command.HOME, program, job))
+    def home(self, program: int, job: int) -> Handshake:
+        return self._queue(Handshake(ur.Command.HOME, program, job))
 
-    def abort(self, job: int = 0) -> RobotCommand:
+    def abort(self, job: int = 0) -> Handshake:
         """Abort whatever runs; written at the next scan, busy or not."""
         program = self._inflight.program if self._inflight else 0
-        return self._queue(RobotCommand(ur.Command.ABORT, program, job))
+        return self._queue(Handshake(ur.Command.ABORT, program, job))
 
-    def withdraw(self, reason: str) -> list[RobotCommand]:
+    def withdraw(self, reason: str) -> list[Handshake]:
         """Give up every execute/home not yet taken (the cell faulted, a `play` is coming):
         a queued one at once, one already written at the next scan (CMD_SEQ written back to
         ACK_SEQ). Each is reported `CommandLost` with `reason`; aborts are kept. Returns the
         commands being withdrawn."""
-        out: list[RobotCommand] = []
+        out: list[Handshake] = []
         q = self._queued
         if q is not None and q.code != ur.Command.ABORT:
             self._queued = None
@@ -146,7 +146,7 @@ class RobotDriver(ABC):
         """A withdrawal of a written command is not carried out yet."""
         return self._withdraw_reason is not None
 
-    def _queue(self, cmd: RobotCommand) -> RobotCommand:
+    def _queue(self, cmd: Handshake) -> Handshake:
         if self._queued is not None:
             self.log.warning("queued command replaced", old=self._queued.code.name,
                              new=cmd.code.name, program=cmd.program)
@@ -161,14 +161,14 @@ class RobotDriver(ABC):
                 and self.state.heartbeat_age < HEARTBEAT_STALE_S)
 
     @property
-    def inflight(self) -> RobotCommand | None:
+    def inflight(self) -> Handshake | None:
         return self._inflight
 
     @property
-    def queued(self) -> RobotCommand | None:
+    def queued(self) -> Handshake | None:
         return self._queued
 
-    def adopt(self, cmd: RobotCommand) -> None:
+    def adopt(self, cmd: Handshake) -> None:
         """A restarted controller's command already written (its CMD_SEQ from the journal or
         read back): followed as in flight, never written again; the (re)connect readback
         decides whether the robot took it (DESIGN §8 crash resume)."""
@@ -260,7 +260,7 @@ class RobotDriver(ABC):
                 cmd.seq = None
                 self._queued = cmd
 
-    def _lose(self, cmd: RobotCommand, reason: str) -> None:
+    def _lose(self, cmd: Handshake, reason: str) -> None:
         """Report `cmd` lost (the caller has taken it out of the queue or the flight)."""
         if cmd is self._inflight:
             self._inflight = None
@@ -365,7 +365,7 @@ class RobotDriver(ABC):
         self.log.info("robot command finished", seq=cmd.seq, program=cmd.program,
                       status=ur.Status(s.status).name, fault=s.fault_code)
 
-    def _may_send(self, cmd: RobotCommand) -> bool:
+    def _may_send(self, cmd: Handshake) -> bool:
         """§7.1's readiness: an abort while the program plays; an execute/home only when the
         last command is taken and finished and the robot is healthy and ticking."""
         s = self.state

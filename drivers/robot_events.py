@@ -49,8 +49,10 @@ class RobotState:
 
 
 @dataclass
-class RobotCommand:
-    """One command the controller asked for, followed until the robot has finished it."""
+class Handshake:
+    """One command the controller asked for, followed through the Modbus handshake (DESIGN
+    §7.1) until the robot has finished it. Not the robot chart's `RobotCommand` (what the
+    chart asks for): the poller turns one of those into one of these."""
 
     code: Command
     program: int

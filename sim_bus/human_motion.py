@@ -129,8 +129,9 @@ class Perturbation:
 
 
 @dataclass(frozen=True)
-class Execution:
-    """One execution: frame times (s from the start), frames (n, 6), the true progress.
+class MotionTrace:
+    """One simulated execution of a task at the wrist: frame times (s from the start), frames
+    (n, 6), the true progress. (The scheduler's `Execution` is Alg. 1's state, not this.)
 
     True progress is the template's progress at that instant, (u + 1) / M with u the template
     frame index (fractional) the operator is at — the quantity OE-DTW estimates.
@@ -175,7 +176,7 @@ def phase_profile(duration: float, rng: np.random.Generator, p: Perturbation,
 
 
 def execute(template: Template, duration: float, seed: int = 0,
-            perturbation: Perturbation | None = None) -> Execution:
+            perturbation: Perturbation | None = None) -> MotionTrace:
     """An execution of `template` lasting `duration` seconds, perturbed as a real one is."""
     p = perturbation or Perturbation()
     rng = np.random.default_rng(task_seed(template.task, 1_000_003 + seed))
@@ -200,7 +201,7 @@ def execute(template: Template, duration: float, seed: int = 0,
     keep[0] = True  # the tracker has the operator when the task starts
     m = template.frames(p.rate).shape[0]
     progress = (phase * (m - 1) + 1) / m
-    return Execution(task=template.task, duration=float(duration), times=times[keep],
+    return MotionTrace(task=template.task, duration=float(duration), times=times[keep],
                      frames=frames[keep], progress=progress[keep], m=m)
 
 

@@ -29,7 +29,7 @@ import numpy as np
 from cellctl.core.model import Cell
 from cellctl.logs import get_logger
 from sim_bus.human_motion import (
-    Execution,
+    MotionTrace,
     Perturbation,
     Template,
     cell_templates,
@@ -80,7 +80,7 @@ class WristSender:
         return cls(cell_templates(cell, seed), host=u.hostname, port=u.port or 5600,
                    speed=speed, seed=seed, perturbation=perturbation)
 
-    def execution(self, task: str, duration: float) -> Execution:
+    def execution(self, task: str, duration: float) -> MotionTrace:
         """The next execution of `task` lasting `duration` cell seconds (a new one each call)."""
         tpl = self.templates.get(task)
         if tpl is None:  # a task with no template: the controller will fall back to elapsed
@@ -90,7 +90,7 @@ class WristSender:
         return execute(tpl, duration, seed=self.seed * 100_003 + self.executions,
                        perturbation=self.perturbation)
 
-    def on_work(self, task: str, start: float, duration: float) -> Execution:
+    def on_work(self, task: str, start: float, duration: float) -> MotionTrace:
         """The operator begins `task` at `start` for `duration` (caller's clock): stream it."""
         self.stop()
         ex = self.execution(task, duration * self.speed)
@@ -102,7 +102,7 @@ class WristSender:
         log.info("streaming wrist frames", task=task, duration=duration, frames=len(ex.times))
         return ex
 
-    def _stream(self, ex: Execution, start: float, stop: threading.Event) -> None:
+    def _stream(self, ex: MotionTrace, start: float, stop: threading.Event) -> None:
         wall0 = self.clock()
         for t, frame in zip(ex.times, ex.frames, strict=True):
             delay = wall0 + t / self.speed - self.clock()

@@ -15,6 +15,8 @@ from typing import Any, ClassVar
 import structlog
 from transitions.extensions import HierarchicalMachine
 
+from cellctl.core.levels import level_number
+
 
 class ChartError(Exception):
     """A callback of a chart raised; the runner puts the cell in fault."""
@@ -58,8 +60,9 @@ class Chart:
         return out
 
     def context(self) -> dict[str, Any]:
-        level = None if self.level is None else self.level + 1
-        return {"job": self.job, "level": level, "task": self.task, "agent": self.agent}
+        """The logging context: the level as people read it (from 1, cellctl.core.levels)."""
+        return {"job": self.job, "level": level_number(self.level), "task": self.task,
+                "agent": self.agent}
 
     def _snapshot(self, event: Any) -> None:
         self._before = self.context()

@@ -1,8 +1,9 @@
 """The cell's statechart: shift → job (plan → level loop → job end → job-quality update) → next.
 
 It owns the Dynamic Scheduler's state for the running job and, on every `scan`, runs one step of
-Alg. 1 (the pure core's `step`) on the messages the agent charts forwarded; the step's actions
-become directives for the agent charts, replies for the panel and trail records. After a job,
+Alg. 1 (the pure core's `step`) on the messages the agent charts forwarded. The step's loop
+decisions (level started, job done, fault) are triggers of this machine, so the chart drawn is
+the loop run; its other actions become directives, replies and trail records. After a job,
 updateJQ folds the real human durations and the real c into the shift state, and the next plan
 is asked for from it. An emergency stop pauses the job; a refused robot delegate or an
 infeasible plan puts the cell in fault, with the reason.
@@ -14,6 +15,7 @@ from dataclasses import replace
 from typing import Any, ClassVar
 
 from cellctl.core.jobquality import HumanWork, update_state
+from cellctl.core.levels import level_number
 from cellctl.core.model import Agent, Cell, JobQualityState, Plan
 from cellctl.core.scheduler import execution as ex_
 from cellctl.core.scheduler.dynamic import ScanInputs, reschedule_live, step
@@ -21,6 +23,7 @@ from cellctl.core.scheduler.execution import Context, Execution, context
 from cellctl.core.scheduler.schedule import from_plan, peek
 from statecharts.base import Chart
 from statecharts.commands import (
+    Answered,
     CellFault,
     Directive,
     Finish,
@@ -30,8 +33,7 @@ from statecharts.commands import (
     JobStarted,
     PlanJob,
     Released,
-    Reply,
-    Rescheduled,
+    RescheduledAt,
     Rest,
     ShiftEnded,
 )
@@ -54,8 +56,7 @@ class CellChart(Chart):
          "conditions": "plan_ok", "after": "start_job"},
         {"trigger": "planned", "source": "job_planning", "dest": "fault",
          "unless": "plan_ok", "after": "plan_failed"},
-        # the level loop: the scheduler's decisions (ex_.LevelStarted, JobDone, Fault) and the
-        # holds arrive as these triggers; `scan` runs one step of Alg. 1 in the state it is in
+        # the level loop: the scheduler's decisions (LOOP) and the holds are triggers
         {"trigger": "scan", "source": "job_planning", "dest": None, "after": "refuse_all"},
         {"trigger": "scan", "source": ["job_level", "job_paused"], "dest": None,
          "after": "run_scan"},
@@ -190,7 +191,7 @@ class CellChart(Chart):
         inp: ScanInputs = event.kwargs["inputs"]
         for m in inp.messages:
             if m.source is Agent.HUMAN and m.kind in ("done", "delegate", "reassign"):
-                self.emit(Reply(ex_.Answer(m, ex_.ReplyCode.NOT_ALLOWED,
+                self.emit(Answered(ex_.Answer(m, ex_.ReplyCode.NOT_ALLOWED_NOW,
                                            f"planning job {self.job}: not allowed now",
                                            m.task), self.now, self.level))
 
@@ -214,7 +215,7 @@ class CellChart(Chart):
                 continue
             nxt = peek(self.ex.schedule, a, self.ex.level)
             if nxt is None:
-                out[a.value] = f"nothing left in level {self.ex.level + 1}"
+                out[a.value] = f"nothing left in level {level_number(self.ex.level)}"
             else:
                 missing = sorted(self.ctx.preds.get(nxt, frozenset()) - self.ex.finished)
                 out[a.value] = (f"{nxt} waits for {', '.join(missing)}" if missing
@@ -278,8 +279,7 @@ class CellChart(Chart):
         return sum(w.duration for w in self.work) / nominal if nominal > 0 else 1.0
 
     def _act(self, a: Any) -> None:
-        """One scheduler action: a loop decision becomes a trigger of the machine (queued
-        behind this scan's step); the others are relayed to the agents and the trail now."""
+        """A loop decision becomes a trigger (queued behind this step); the rest is relayed."""
         if isinstance(a, ex_.LevelStarted):
             self.level = a.level  # what the rest of this step's actions are about
             if self.panel_lost is not None:
@@ -287,9 +287,8 @@ class CellChart(Chart):
         trigger = self.LOOP.get(type(a))
         if trigger is not None:
             self.trigger(trigger, action=a)
-            return
-        relay = getattr(self, self.RELAY[type(a)])
-        relay(a)
+        else:
+            getattr(self, self.RELAY[type(a)])(a)
 
     RELAY: ClassVar[dict[type, str]] = {
         ex_.Answer: "_answer", ex_.Assign: "_assign", ex_.Withdraw: "_withdraw",
@@ -297,7 +296,7 @@ class CellChart(Chart):
         ex_.Rescheduled: "_rescheduled", ex_.WentAhead: "_went_ahead"}
 
     def _answer(self, a: ex_.Answer) -> None:
-        self.emit(Reply(a, self.now, self.level))
+        self.emit(Answered(a, self.now, self.level))
         if a.accepted and a.message.kind == "done" and a.message.source is Agent.HUMAN:
             start = self.started.pop(a.task, self.now)
             self.work.append(HumanWork(a.task or "", a.message.time - start))
@@ -319,7 +318,7 @@ class CellChart(Chart):
     def _rescheduled(self, a: ex_.Rescheduled) -> None:
         self._log.info("reschedule", tasks=list(a.tasks), returned=list(a.returned),
                        t_res=round(a.t_res, 3), window=round(a.window, 3), **self.context())
-        self.emit(Rescheduled(a.tasks, a.level, a.t_res, a.window, self.now, a.returned))
+        self.emit(RescheduledAt(a.tasks, a.level, a.t_res, a.window, self.now, a.returned))
 
     def _went_ahead(self, a: ex_.WentAhead) -> None:
         self._log.info("went ahead", moved=list(a.tasks), by=a.why, **self.context())

@@ -99,8 +99,9 @@ class Halt:
 
 
 @dataclass(frozen=True)
-class Reply:
-    """The answer to a message (NACK with a reason code on the panel when refused)."""
+class Answered:
+    """The scheduler's Answer to a message as the panel gets it (a NACK with a reason code
+    when refused), with when and in which level; not the panel codec's Reply frame."""
 
     answer: Any
     time: float
@@ -108,7 +109,9 @@ class Reply:
 
 
 @dataclass(frozen=True)
-class Rescheduled:
+class RescheduledAt:
+    """The scheduler's Rescheduled, stamped with the cell time it happened (for the trail)."""
+
     tasks: tuple[str, ...]
     level: int
     t_res: float

@@ -22,6 +22,7 @@ from typing import Any
 import click
 
 from cellctl.commands.common import cell_or_exit, fail_input, json_errors, print_json
+from cellctl.core.levels import level_number
 from cellctl.core.model import Cell
 
 
@@ -141,7 +142,7 @@ def _status_hook(ctl: Any, notify: Any, watchdog: Any) -> Any:
 
     def hook(now: float) -> None:
         chart = ctl.runner.cellchart
-        lv = "" if chart.level is None else f" level {chart.level + 1}"
+        lv = "" if chart.level is None else f" level {level_number(chart.level)}"
         why = f" ({ctl.world.robot_reason})" if ctl.world.robot_reason else ""
         notify.status(f"{chart.display}: job {chart.job or '-'}{lv}{why}")
         late = stats.lateness[-1] if stats.lateness else 0.0

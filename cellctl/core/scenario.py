@@ -14,6 +14,7 @@ from typing import Any, Literal
 
 from cellctl.core.cellfile import Checker
 from cellctl.core.errors import Problem, ScenarioError
+from cellctl.core.levels import level_number
 from cellctl.core.model import Agent, Cell
 
 HUMAN_MESSAGES = ("delegate", "reassign")
@@ -251,5 +252,5 @@ def _check_plan(ck: Checker, cell: Cell, job: str, sides: Mapping[Agent, GivenLe
     for t, li in level.items():
         for p in cell.tasks[t].after:
             if p in level and level[p] >= li:
-                ck.bad(where, f"{t} (level {li + 1}) must be in a later level than its "
-                       f"predecessor {p} (level {level[p] + 1})")
+                ck.bad(where, f"{t} (level {level_number(li)}) must be in a later level than its "
+                       f"predecessor {p} (level {level_number(level[p])})")

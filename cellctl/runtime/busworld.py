@@ -18,6 +18,7 @@ from __future__ import annotations
 from typing import Any
 
 from cellctl import logs
+from cellctl.core.levels import level_number
 from cellctl.core.model import Agent, Cell
 from cellctl.runtime.image import Health, OutputImage
 from cellctl.runtime.robot_io import CommandWritten, RobotPoller
@@ -26,7 +27,7 @@ from drivers.panel import ButtonPress, PanelDriver
 from drivers.panel_codec import CellState, ReplyResult
 from drivers.panel_events import PanelAnswered, PanelEmergency, PanelLost, PanelOnline
 from drivers.wrist_stream import WristStream
-from statecharts.commands import Reply, RobotCommand, ShowTask
+from statecharts.commands import Answered, RobotCommand, ShowTask
 
 _log = logs.get_logger("cellctl.runtime.busworld")
 _DISPLAY = {"idle": CellState.IDLE, "running": CellState.RUNNING, "paused": CellState.PAUSED,
@@ -112,7 +113,7 @@ class BusWorld:
                     "message": names.get(p.command, f"command {p.command}"),
                     "task": self.by_number.get(p.task, str(p.task) if p.task else None),
                     "accepted": False, "reason": p.why, "code": p.result,
-                    "level": None if self.level is None else self.level + 1})
+                    "level": level_number(self.level)})
             elif isinstance(p, PanelEmergency):  # logged, counted (driver), in the report
                 _log.warning("panel emergency", code=f"{p.code:#06x}", register=p.register,
                              description=p.description, agent="human", level=self.level)
@@ -153,7 +154,7 @@ class BusWorld:
         for r in image.replies:
             self._reply(r)
 
-    def _reply(self, cmd: Reply) -> None:
+    def _reply(self, cmd: Answered) -> None:
         """The cell chart's answer to a press goes back as the press's reply frame."""
         m = cmd.answer.message
         if m.source is not Agent.HUMAN:
@@ -162,14 +163,14 @@ class BusWorld:
             if p.message == m.kind and (cmd.answer.task is None
                                         or self.by_number.get(p.task) == cmd.answer.task):
                 self._presses.remove(p)
-                self.panel.answer(p, ReplyResult(int(cmd.answer.code)))
+                self.panel.answer(p, ReplyResult[cmd.answer.code.name])
                 return
 
     def _show(self) -> None:
         def number(task: str | None) -> int | None:
             return self.cell.tasks[task].number if task and task in self.cell.tasks else None
 
-        level = 0 if self.level is None else self.level + 1
+        level = level_number(self.level) or 0  # the display: 0 for no level
         shown = (number(self._human_task), level, _DISPLAY[self._state], self.position,
                  number(self.track.task))
         if shown == self._shown:

@@ -33,7 +33,7 @@ from cellctl.runtime.robot_io import RobotPoller
 from cellctl.runtime.scan import ScanRunner
 from drivers import ur_registers as ur
 from drivers.panel import PanelDriver
-from drivers.robot_events import RobotCommand
+from drivers.robot_events import Handshake
 from drivers.robot_modbus import ModbusRobot
 from drivers.wrist_stream import WristStream
 from statecharts.commands import CellFault
@@ -177,7 +177,7 @@ class Controller:
             if seq is None:
                 return  # it never reached the robot: the chart's execute writes it
             position = (self.resume.position + 1) if self.resume else 1
-            driver.adopt(RobotCommand(ur.Command.EXECUTE, task.robot.program or task.number,
+            driver.adopt(Handshake(ur.Command.EXECUTE, task.robot.program or task.number,
                                       position, seq=seq, written=True, taken=ack == seq))
             self._adopt = intent.task
         finally:

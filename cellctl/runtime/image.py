@@ -40,7 +40,7 @@ class OutputImage:
     time: float
     commands: tuple[Any, ...] = ()  # RobotCommand and ShowTask of the charts, in order
     display: str = "idle"  # the cell's state for the panel: running, planning, paused, …
-    replies: tuple[Any, ...] = ()  # Reply: the answer to each message of this scan
+    replies: tuple[Any, ...] = ()  # Answered: the answer to each message of this scan
 
 
 @dataclass(frozen=True)

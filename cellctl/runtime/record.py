@@ -13,16 +13,17 @@ from __future__ import annotations
 
 from typing import Any
 
+from cellctl.core.levels import level_number
 from cellctl.core.model import Agent, Cell, JobQualityState, MetricState
 from statecharts.commands import (
+    Answered,
     CellFault,
     Held,
     JobEnded,
     JobStarted,
     PlanJob,
     Released,
-    Reply,
-    Rescheduled,
+    RescheduledAt,
     Rest,
     RobotCommand,
     ShiftEnded,
@@ -48,7 +49,7 @@ def state_from_json(d: dict[str, list[float]]) -> JobQualityState:
 
 def to_record(cmd: Any, level: int | None) -> Record | None:
     """A trail item as a journal record (None: not part of the record of the shift)."""
-    lv = None if level is None else level + 1  # levels from 1 in records, logs and panel
+    lv = level_number(level)
     if isinstance(cmd, JobStarted):
         return {"kind": "job_started", "t": cmd.time, "job": cmd.job,
                 "position": cmd.position, "plan": cmd.plan.to_json()}
@@ -58,7 +59,7 @@ def to_record(cmd: Any, level: int | None) -> Record | None:
     if isinstance(cmd, TaskEnded):
         return {"kind": "task_ended", "t": cmd.time, "agent": cmd.agent.value,
                 "task": cmd.task, "outcome": cmd.outcome, "level": lv}
-    if isinstance(cmd, Reply):
+    if isinstance(cmd, Answered):
         a, m = cmd.answer, cmd.answer.message
         return {"kind": "reply", "t": cmd.time, "msg_time": m.time, "source": m.source.value,
                 "message": m.kind, "task": a.task, "accepted": bool(a.accepted),
@@ -75,9 +76,9 @@ def to_record(cmd: Any, level: int | None) -> Record | None:
     if isinstance(cmd, PlanJob):
         return {"kind": "plan_asked", "job": cmd.job, "position": cmd.position,
                 "state": state_to_json(cmd.state)}
-    if isinstance(cmd, Rescheduled):
+    if isinstance(cmd, RescheduledAt):
         return {"kind": "rescheduled", "t": cmd.time, "tasks": list(cmd.tasks),
-                "level": cmd.level + 1, "t_res": cmd.t_res, "window": cmd.window,
+                "level": level_number(cmd.level), "t_res": cmd.t_res, "window": cmd.window,
                 "returned": list(cmd.returned)}
     if isinstance(cmd, RobotCommand):
         return {"kind": "robot_command", "code": cmd.code, "task": cmd.task, "level": lv}

@@ -30,6 +30,7 @@ from cellctl.runtime.timers import ScanTimers
 from statecharts.base import ChartError
 from statecharts.cell import CellChart
 from statecharts.commands import (
+    Answered,
     CellFault,
     Directive,
     Finish,
@@ -37,7 +38,6 @@ from statecharts.commands import (
     JobStarted,
     Notify,
     PlanJob,
-    Reply,
     RobotCommand,
     ShiftEnded,
     ShowTask,
@@ -323,7 +323,7 @@ class ScanRunner:
             self.world.withdraw(c.reason)
         if isinstance(c, ChartError):
             self.cellchart.fail(reason=str(c))
-        if isinstance(c, Reply):
+        if isinstance(c, Answered):
             self._replies.append(c)
         self.trail(c, self._level())
 

@@ -103,11 +103,11 @@ def simulate(cell: Cell, scenario: Scenario = NOMINAL, *, planner: Planner | Non
     moves: list[Any] = []
 
     def observe(cmd: Any, level: int | None) -> None:
-        from statecharts.commands import PlanJob, Rescheduled
+        from statecharts.commands import PlanJob, RescheduledAt
 
         if isinstance(cmd, PlanJob):
             states.append((cmd.job, cmd.state))
-        elif isinstance(cmd, Rescheduled):
+        elif isinstance(cmd, RescheduledAt):
             moves.append(cmd)
         rec.observe(cmd, level)
 

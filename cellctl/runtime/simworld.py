@@ -34,7 +34,7 @@ from cellctl.core.scenario import Scenario, ScenarioEvent
 from cellctl.runtime.robot_world import RobotTrack, WorldEvent, robot_op, robot_world_events
 from drivers.robot_events import CommandFinished
 from drivers.robot_local import LocalRobot, run_sync
-from sim_bus.human_motion import Execution, Template, execute, make_template
+from sim_bus.human_motion import MotionTrace, Template, execute, make_template
 from sim_bus.ur_dashboard_server import DEFAULT_PROGRAM, DashboardServer
 from sim_bus.ur_program import RobotProgram
 from statecharts.commands import RobotCommand, ShowTask
@@ -49,7 +49,7 @@ class HumanMotion:
     task: str
     start: float
     serial: int  # a new one for every task begun
-    execution: Execution
+    execution: MotionTrace
 
 
 class SimWorld:

@@ -43,7 +43,7 @@ def test_done_refusals(paper_cell):
     ctx = context(paper_cell, "J1")
     ex = _j1_start()
     cases = {
-        "T8": ReplyCode.NOT_ALLOWED,  # not the task in hand
+        "T8": ReplyCode.NOT_ALLOWED_NOW,  # not the task in hand
         "T42": ReplyCode.UNKNOWN_TASK,  # not a task at all
     }
     for task, code in cases.items():
@@ -52,7 +52,7 @@ def test_done_refusals(paper_cell):
         assert _answer(acts).reason
     idle = Execution(schedule=ex.schedule, human=None, robot="T3")
     _, acts = handle(idle, ctx, Message(H, "done", None))
-    assert _answer(acts).code is ReplyCode.NOT_ALLOWED
+    assert _answer(acts).code is ReplyCode.NOT_ALLOWED_NOW
     assert "no task in hand" in _answer(acts).reason
 
 
@@ -82,7 +82,7 @@ def test_delegate_refusals(paper_cell):
     cases = [
         ("T42", ReplyCode.UNKNOWN_TASK, "is not a task"),
         ("T7", ReplyCode.UNKNOWN_TASK, "not a task of job J2"),
-        ("T4", ReplyCode.NOT_ALLOWED, "not in the human's schedule"),
+        ("T4", ReplyCode.NOT_ALLOWED_NOW, "not in the human's schedule"),
     ]
     for task, code, words in cases:
         new, acts = handle(ex, ctx, Message(H, "delegate", task))
@@ -91,13 +91,13 @@ def test_delegate_refusals(paper_cell):
         assert new == ex
     done = Execution(schedule=ex.schedule, human="T3", finished=frozenset({"T4"}))
     _, acts = handle(done, ctx, Message(H, "delegate", "T4"))
-    assert _answer(acts).code is ReplyCode.NOT_ALLOWED and "finished" in _answer(acts).reason
+    assert _answer(acts).code is ReplyCode.NOT_ALLOWED_NOW and "finished" in _answer(acts).reason
 
 
 def test_delegate_to_a_robot_not_able_is_refused(paper_cell):
     ctx = context(paper_cell, "J1")
     new, acts = handle(_j1_start(), ctx, Message(H, "delegate", "T8"))
-    assert _answer(acts).code is ReplyCode.NOT_ABLE
+    assert _answer(acts).code is ReplyCode.AGENT_NOT_ABLE
     assert "robot is not able" in _answer(acts).reason
     assert new == _j1_start()
 
@@ -113,7 +113,7 @@ def test_delegate_that_would_break_a_precedence_is_refused(paper_cell):
     # But reassigning T2 (robot, level 2) to the front of the human's level 1 would make the
     # human wait for T4, which is behind T2 in the human's own queue: refused.
     _, acts = handle(ex, ctx, Message(H, "reassign", "T2"))
-    assert _answer(acts).code is ReplyCode.NOT_ALLOWED
+    assert _answer(acts).code is ReplyCode.NOT_ALLOWED_NOW
     assert "waiting for T4" in _answer(acts).reason
 
 
@@ -138,20 +138,21 @@ def test_reassign_a_waiting_robot_task(paper_cell):
 def test_reassign_refusals(paper_cell, small_cell):
     ctx = context(paper_cell, "J1")
     ex = _j1_start()
-    for task, code, words in [("T8", ReplyCode.NOT_ALLOWED, "not in the robot's schedule"),
-                              ("T7", ReplyCode.NOT_ALLOWED, "not in the robot's schedule"),
+    for task, code, words in [("T8", ReplyCode.NOT_ALLOWED_NOW, "not in the robot's schedule"),
+                              ("T7", ReplyCode.NOT_ALLOWED_NOW, "not in the robot's schedule"),
                               ("X", ReplyCode.UNKNOWN_TASK, "not a task")]:
         new, acts = handle(ex, ctx, Message(H, "reassign", task))
         assert _answer(acts).code is code and words in _answer(acts).reason, task
         assert new == ex
     fin = Execution(schedule=ex.schedule, human="T7", robot="T4", finished=frozenset({"T3"}))
     _, acts = handle(fin, ctx, Message(H, "reassign", "T3"))
-    assert _answer(acts).code is ReplyCode.NOT_ALLOWED and "finished" in _answer(acts).reason
+    assert _answer(acts).code is ReplyCode.NOT_ALLOWED_NOW and "finished" in _answer(acts).reason
     # the human is not able to do R1
     sctx = context(small_cell, "J")
     sx = Execution(schedule=from_lists([["H1"], ["B"]], [["A"], []]), robot="R1")
     _, acts = handle(sx, sctx, Message(H, "reassign", "R1"))
-    assert _answer(acts).code is ReplyCode.NOT_ABLE and "human is not able" in _answer(acts).reason
+    assert _answer(acts).code is ReplyCode.AGENT_NOT_ABLE
+    assert "human is not able" in _answer(acts).reason
 
 
 def test_robot_delegate_goes_to_the_front_of_the_humans_level_and_the_robot_homes(paper_cell):
@@ -167,7 +168,7 @@ def test_robot_delegate_of_a_task_the_human_cannot_do_is_a_fault(small_cell):
     ex = Execution(schedule=from_lists([["H1"], ["B"]], [["A"], []]), robot="R1")
     new, acts = handle(ex, ctx, Message(R, "delegate", "R1", why="timeout"))
     faults = [a for a in acts if isinstance(a, Fault)]
-    assert _answer(acts).code is ReplyCode.NOT_ABLE
+    assert _answer(acts).code is ReplyCode.AGENT_NOT_ABLE
     assert len(faults) == 1 and "R1" in faults[0].reason and "timeout" in faults[0].reason
     assert "human is not able" in faults[0].reason
 
@@ -211,23 +212,23 @@ REFUSALS = [
     (H, "reassign", "T42", ReplyCode.UNKNOWN_TASK, "T42 is not a task"),
     (R, "delegate", "T42", ReplyCode.UNKNOWN_TASK, "T42 is not a task"),
     # task finished
-    (H, "done", "T7", ReplyCode.NOT_ALLOWED, "T7 is already finished"),
-    (H, "delegate", "T7", ReplyCode.NOT_ALLOWED, "T7 is already finished"),
-    (H, "reassign", "T3", ReplyCode.NOT_ALLOWED, "T3 is already finished"),
-    (R, "delegate", "T3", ReplyCode.NOT_ALLOWED, "T3 is already finished"),
+    (H, "done", "T7", ReplyCode.NOT_ALLOWED_NOW, "T7 is already finished"),
+    (H, "delegate", "T7", ReplyCode.NOT_ALLOWED_NOW, "T7 is already finished"),
+    (H, "reassign", "T3", ReplyCode.NOT_ALLOWED_NOW, "T3 is already finished"),
+    (R, "delegate", "T3", ReplyCode.NOT_ALLOWED_NOW, "T3 is already finished"),
     # task not in that agent's schedule (or not in its hands)
-    (H, "done", "T5", ReplyCode.NOT_ALLOWED, "T5 is not the human's task in hand (T8)"),
-    (H, "delegate", "T6", ReplyCode.NOT_ALLOWED, "T6 is not in the human's schedule"),
-    (H, "delegate", "T4", ReplyCode.NOT_ALLOWED, "it is the robot's"),
-    (H, "reassign", "T9", ReplyCode.NOT_ALLOWED, "T9 is not in the robot's schedule"),
-    (H, "reassign", "T8", ReplyCode.NOT_ALLOWED, "it is the human's"),
-    (R, "delegate", "T6", ReplyCode.NOT_ALLOWED, "T6 is not the robot's task in hand"),
-    (R, "done", "T6", ReplyCode.NOT_ALLOWED, "T6 is not the robot's task in hand"),
+    (H, "done", "T5", ReplyCode.NOT_ALLOWED_NOW, "T5 is not the human's task in hand (T8)"),
+    (H, "delegate", "T6", ReplyCode.NOT_ALLOWED_NOW, "T6 is not in the human's schedule"),
+    (H, "delegate", "T4", ReplyCode.NOT_ALLOWED_NOW, "it is the robot's"),
+    (H, "reassign", "T9", ReplyCode.NOT_ALLOWED_NOW, "T9 is not in the robot's schedule"),
+    (H, "reassign", "T8", ReplyCode.NOT_ALLOWED_NOW, "it is the human's"),
+    (R, "delegate", "T6", ReplyCode.NOT_ALLOWED_NOW, "T6 is not the robot's task in hand"),
+    (R, "done", "T6", ReplyCode.NOT_ALLOWED_NOW, "T6 is not the robot's task in hand"),
     # agent not able
-    (H, "delegate", "T8", ReplyCode.NOT_ABLE, "the robot is not able to do T8"),
-    (H, "delegate", "T9", ReplyCode.NOT_ABLE, "the robot is not able to do T9"),
+    (H, "delegate", "T8", ReplyCode.AGENT_NOT_ABLE, "the robot is not able to do T8"),
+    (H, "delegate", "T9", ReplyCode.AGENT_NOT_ABLE, "the robot is not able to do T9"),
     # a message the scheduler does not know
-    (H, "swap", "T5", ReplyCode.NOT_ALLOWED, "unknown message 'swap'"),
+    (H, "swap", "T5", ReplyCode.NOT_ALLOWED_NOW, "unknown message 'swap'"),
 ]
 
 
@@ -253,7 +254,7 @@ def test_implicit_messages_with_nothing_in_hand_are_refused(paper_cell):
                                 (R, "delegate", "the robot has no task in hand")]:
         new, acts = handle(idle, ctx, Message(source, kind, None))
         a = _answer(acts)
-        assert a.code is ReplyCode.NOT_ALLOWED and words in a.reason, (kind, a.reason)
+        assert a.code is ReplyCode.NOT_ALLOWED_NOW and words in a.reason, (kind, a.reason)
         assert new == idle
 
 

@@ -77,7 +77,7 @@ def test_messages_while_planning_are_answered_not_allowed_now() -> None:
     from cellctl.core.scheduler.dynamic import ScanInputs
     from cellctl.core.scheduler.execution import Message, ReplyCode
     from statecharts.cell import CellChart
-    from statecharts.commands import PlanJob, Reply
+    from statecharts.commands import Answered, PlanJob
 
     chart = CellChart(load_cell(CELL))
     chart.begin()
@@ -85,7 +85,7 @@ def test_messages_while_planning_are_answered_not_allowed_now() -> None:
     assert any(isinstance(c, PlanJob) for c in chart.drain())
     msgs = (Message(Agent.HUMAN, "done", "T5", 1.0), Message(Agent.HUMAN, "delegate", None, 1.0))
     chart.scan(inputs=ScanInputs(messages=msgs))
-    replies = [c for c in chart.drain() if isinstance(c, Reply)]
-    assert [r.answer.code for r in replies] == [ReplyCode.NOT_ALLOWED] * 2
+    replies = [c for c in chart.drain() if isinstance(c, Answered)]
+    assert [r.answer.code for r in replies] == [ReplyCode.NOT_ALLOWED_NOW] * 2
     assert all("planning job J1" in r.answer.reason for r in replies)
     assert chart.state == "job_planning"

@@ -74,7 +74,7 @@ def handle(ex: Execution, ctx: Context, m: Message) -> tuple[Execution, list[Act
             return _robot_delegate(ex, ctx, m)
         if m.kind == "interrupted":
             return _robot_interrupted(ex, ctx, m)
-    return ex, [_refuse(m, ReplyCode.NOT_ALLOWED, f"unknown message {m.kind!r}", m.task)]
+    return ex, [_refuse(m, ReplyCode.NOT_ALLOWED_NOW, f"unknown message {m.kind!r}", m.task)]
 
 
 def _refuse(m: Message, code: ReplyCode, reason: str, task: str | None) -> Answer:
@@ -89,12 +89,12 @@ def _check_task(ex: Execution, ctx: Context, m: Message, task: str | None,
                 implicit: str) -> Answer | None:
     """The refusals common to every message about a task: none, unknown, finished."""
     if task is None:
-        return _refuse(m, ReplyCode.NOT_ALLOWED, f"no task given and {implicit}", None)
+        return _refuse(m, ReplyCode.NOT_ALLOWED_NOW, f"no task given and {implicit}", None)
     if task not in ctx.tasks:
         where = "is not a task of job " + ctx.job if task in ctx.known else "is not a task"
         return _refuse(m, ReplyCode.UNKNOWN_TASK, f"{task} {where}", task)
     if task in ex.finished:
-        return _refuse(m, ReplyCode.NOT_ALLOWED, f"{task} is already finished", task)
+        return _refuse(m, ReplyCode.NOT_ALLOWED_NOW, f"{task} is already finished", task)
     return None
 
 
@@ -105,7 +105,7 @@ def _done(ex: Execution, ctx: Context, m: Message, agent: Agent) -> tuple[Execut
         return ex, [bad]
     assert task is not None
     if ex.in_hand(agent) != task:
-        return ex, [_refuse(m, ReplyCode.NOT_ALLOWED,
+        return ex, [_refuse(m, ReplyCode.NOT_ALLOWED_NOW,
                             f"{task} is not the {agent}'s task in hand "
                             f"({ex.in_hand(agent) or 'none'})", task)]
     return ex.finish(agent, task), [_accept(m, f"{task} done by the {agent}", task)]
@@ -138,15 +138,16 @@ def _human_delegate(ex: Execution, ctx: Context, m: Message) -> tuple[Execution,
     if not in_hand and (where is None or where[0] is not Agent.HUMAN):
         owner = "the robot's" if ex.robot == task or (where and where[0] is Agent.ROBOT) \
             else "no one's"
-        return ex, [_refuse(m, ReplyCode.NOT_ALLOWED,
+        return ex, [_refuse(m, ReplyCode.NOT_ALLOWED_NOW,
                             f"{task} is not in the human's schedule (it is {owner})", task)]
     if not ctx.able(Agent.ROBOT, task):
-        return ex, [_refuse(m, ReplyCode.NOT_ABLE, f"the robot is not able to do {task}", task)]
+        return ex, [_refuse(m, ReplyCode.AGENT_NOT_ABLE, f"the robot is not able to do {task}",
+                            task)]
     new = ex.holding(Agent.HUMAN, None) if in_hand else ex
     new = _moved(new, append(remove(new.schedule, task), Agent.ROBOT, ex.level, [task]), task)
     why = _would_block(ex, ctx, new, task)
     if why is not None:
-        return ex, [_refuse(m, ReplyCode.NOT_ALLOWED, why, task)]
+        return ex, [_refuse(m, ReplyCode.NOT_ALLOWED_NOW, why, task)]
     acts: list[Action] = [_accept(m, f"{task} delegated to the robot (level {ex.level + 1})",
                                   task)]
     if in_hand:
@@ -165,15 +166,16 @@ def _reassign(ex: Execution, ctx: Context, m: Message) -> tuple[Execution, list[
     if not running and (where is None or where[0] is not Agent.ROBOT):
         owner = "the human's" if ex.human == task or (where and where[0] is Agent.HUMAN) \
             else "no one's"
-        return ex, [_refuse(m, ReplyCode.NOT_ALLOWED,
+        return ex, [_refuse(m, ReplyCode.NOT_ALLOWED_NOW,
                             f"{task} is not in the robot's schedule (it is {owner})", task)]
     if not ctx.able(Agent.HUMAN, task):
-        return ex, [_refuse(m, ReplyCode.NOT_ABLE, f"the human is not able to do {task}", task)]
+        return ex, [_refuse(m, ReplyCode.AGENT_NOT_ABLE, f"the human is not able to do {task}",
+                            task)]
     new = ex.holding(Agent.ROBOT, None) if running else ex
     new = _moved(new, push_front(remove(new.schedule, task), Agent.HUMAN, ex.level, task), task)
     why = _would_block(ex, ctx, new, task)
     if why is not None:
-        return ex, [_refuse(m, ReplyCode.NOT_ALLOWED, why, task)]
+        return ex, [_refuse(m, ReplyCode.NOT_ALLOWED_NOW, why, task)]
     acts: list[Action] = [_accept(m, f"{task} reassigned to the human (level {ex.level + 1})",
                                   task)]
     if running:
@@ -189,13 +191,13 @@ def _robot_delegate(ex: Execution, ctx: Context, m: Message) -> tuple[Execution,
         return ex, [bad]
     assert task is not None
     if ex.robot != task:
-        return ex, [_refuse(m, ReplyCode.NOT_ALLOWED,
+        return ex, [_refuse(m, ReplyCode.NOT_ALLOWED_NOW,
                             f"{task} is not the robot's task in hand", task)]
     why = f" ({m.why})" if m.why else ""
     if not ctx.able(Agent.HUMAN, task):
         reason = f"the robot could not do {task}{why} and the human is not able to do it"
         return ex.holding(Agent.ROBOT, None), [
-            _refuse(m, ReplyCode.NOT_ABLE, reason, task), Fault(reason, task)]
+            _refuse(m, ReplyCode.AGENT_NOT_ABLE, reason, task), Fault(reason, task)]
     new = ex.holding(Agent.ROBOT, None)
     new = _moved(new, push_front(new.schedule, Agent.HUMAN, ex.level, task), task)
     return new, [_accept(m, f"the robot could not do {task}{why}: the human takes it", task),
@@ -207,7 +209,8 @@ def _robot_interrupted(ex: Execution, ctx: Context, m: Message
     """An emergency stop cut T_R short: it goes back to the front of the robot's level."""
     task = m.task if m.task is not None else ex.robot
     if task is None or ex.robot != task:
-        return ex, [_refuse(m, ReplyCode.NOT_ALLOWED, "the robot has no such task in hand", task)]
+        return ex, [_refuse(m, ReplyCode.NOT_ALLOWED_NOW, "the robot has no such task in hand",
+                            task)]
     new = ex.holding(Agent.ROBOT, None)
     new = _moved(new, push_front(new.schedule, Agent.ROBOT, ex.level, task), task)
     return new, [_accept(m, f"{task} interrupted ({m.why}): the robot redoes it", task)]

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
+from cellctl.core.levels import level_number
 from cellctl.core.model import Agent, SchedulerConfig
 from cellctl.core.scheduler.ahead import fill_wait, go_ahead
 from cellctl.core.scheduler.communication import communicate
@@ -203,5 +204,5 @@ def _next(ex: Execution, ctx: Context, agent: Agent, ready: bool
 def _deadlock(ex: Execution, ctx: Context) -> Fault:
     waiting = [t for t in (peek(ex.schedule, a, ex.level) for a in Agent) if t]
     missing = sorted({p for t in waiting for p in ctx.preds.get(t, frozenset())} - ex.finished)
-    return Fault(f"deadlock in level {ex.level + 1}: {', '.join(waiting)} wait for "
+    return Fault(f"deadlock in level {level_number(ex.level)}: {', '.join(waiting)} wait for "
                  f"{', '.join(missing) or 'nothing'}", waiting[0] if waiting else None)

@@ -16,12 +16,14 @@ from cellctl.core.scheduler.schedule import Preds, Schedule, precedences
 
 
 class ReplyCode(IntEnum):
-    """The panel's reply codes (DESIGN §7.2, byte 4 of the reply frame)."""
+    """The answer's code, in the panel's vocabulary (DESIGN §7.2, byte 4 of the reply frame):
+    the core may not import the driver's `ReplyResult`, so the two enums carry the same names
+    and values and the panel boundary (runtime/busworld.py) maps one to the other by name."""
 
     ACCEPTED = 0
     UNKNOWN_TASK = 1
-    NOT_ABLE = 2
-    NOT_ALLOWED = 3
+    AGENT_NOT_ABLE = 2
+    NOT_ALLOWED_NOW = 3
     DUPLICATE = 4
 
 
