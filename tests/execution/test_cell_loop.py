@@ -10,12 +10,13 @@ import logging
 import structlog
 from structlog.testing import capture_logs
 
+from cellctl.core.cellfile import parse_cell
 from cellctl.core.model import Agent
 from cellctl.core.scheduler.dynamic import ScanInputs
 from cellctl.core.scheduler.execution import Message
 from cellctl.runtime.simulate import fixed_planner, simulate
 from statecharts.cell import CellChart
-from statecharts.commands import CellFault
+from statecharts.commands import CellFault, JobEnded
 
 
 def _cell_moves(run_it) -> list[tuple[str, str, str]]:
@@ -84,3 +85,26 @@ def test_a_scheduler_fault_is_the_fail_trigger_out_of_the_level(small_cell, plan
     (fault,) = [c for c in chart.drain() if isinstance(c, CellFault)]
     assert "R1" in fault.reason and fault.reason == chart.fault_reason
     assert not chart.ignored
+
+
+def test_a_job_done_while_paused_still_takes_the_plans_pause(small_cell_data, plan_of):
+    """The last tasks finish during a hold (a service stop): the job rests to its c, then
+    ends (the rest trigger was declared from the level only, and the job stayed paused)."""
+    data = {**small_cell_data, "jobs": {"J": {"tasks": ["R1", "H1"]}}}
+    cell = parse_cell(data)
+    plan = plan_of(cell, "J", [["H1"]], [["R1"]])  # c = 20 s (H1), R1 8 s
+    chart = CellChart(cell)
+    chart.begin()
+    chart.planned(plan=dataclasses.replace(plan, cycle_time=40.0))
+    chart.hold_for_stop()
+    assert chart.is_job_paused()
+    for t, msg in ((8.0, Message(Agent.ROBOT, "done", "R1", 8.0)),
+                   (20.0, Message(Agent.HUMAN, "done", "H1", 20.0))):
+        chart.now = t
+        chart.scan(inputs=ScanInputs(messages=(msg,), robot_ready=True))
+    assert chart.is_job_rest() and chart.wake_at == 40.0
+    chart.now = 40.0
+    chart.scan(inputs=ScanInputs(robot_ready=True))
+    assert chart.is_ended()
+    (ended,) = [c for c in chart.drain() if isinstance(c, JobEnded)]
+    assert ended.makespan == 40.0
