@@ -71,7 +71,6 @@ class RobotCommand:
 FaultKind = Literal["protective_stop", "safeguard_stop", "paused", "emergency_stop",
                     "program_stopped", "disconnected", "not_ready"]
 PAUSED_KINDS: frozenset[str] = frozenset({"protective_stop", "safeguard_stop", "paused"})
-STOPPED_KINDS: frozenset[str] = frozenset({"emergency_stop", "program_stopped"})
 
 
 @dataclass(frozen=True)

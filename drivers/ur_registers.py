@@ -26,11 +26,6 @@ class Register:
     meaning: str
     signed: bool = False
 
-    @property
-    def writable_by_pc(self) -> bool:
-        """General-purpose registers are read/write for any Modbus client; state ones are not."""
-        return GP_FIRST <= self.addr <= GP_LAST
-
 
 # General-purpose registers: read/write by the PC and by URScript (read/write_port_register).
 GP_FIRST = 128

@@ -98,9 +98,6 @@ class StreamCounters:
     overflow: int = 0
     restarts: int = 0
 
-    def as_dict(self) -> dict[str, int]:
-        return dict(self.__dict__)
-
 
 class WristStream:
     """Receive wrist frames on a UDP socket; `poll()` them from the scan loop."""

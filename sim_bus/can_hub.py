@@ -251,8 +251,3 @@ async def _cancel(tasks: set[asyncio.Task[None]], grace_s: float = 1.0) -> None:
         _, late = await asyncio.wait(pending, timeout=grace_s)
         for t in late:
             t.cancel()
-
-
-async def run_hub(port: int = DEFAULT_PORT) -> None:
-    """Run the hub until cancelled (the `cellctl sim-bus` command)."""
-    await CanHub(port).serve_forever()

@@ -158,14 +158,6 @@ class Cell:
         raise KeyError(name)
 
 
-def job_edges(cell: Cell, job: str | Job) -> list[tuple[str, str]]:
-    """Precedence edges i -> j among the job's tasks (predecessors outside the job ignored)."""
-    names = set((cell.jobs[job] if isinstance(job, str) else job).tasks)
-    return [
-        (p, t.name) for t in cell.job_tasks(job) for p in t.after if p in names
-    ]
-
-
 @dataclass(frozen=True)
 class MetricState:
     """The job-quality state of one metric carried from job to job: K_m0, t_e, t_m."""

@@ -18,7 +18,6 @@ from cellctl.core.model import Agent, Cell
 
 HUMAN_MESSAGES = ("delegate", "reassign")
 ROBOT_MESSAGES = ("fail", "protective_stop", "safeguard_stop", "emergency_stop")
-STOPS = ("protective_stop", "safeguard_stop", "emergency_stop")
 
 TriggerKind = Literal["after_done", "on_start", "at"]
 GivenLevels = tuple[tuple[str, ...], ...]

@@ -55,9 +55,6 @@ class Schedule:
     def tasks(self) -> list[str]:
         return [t for lv in self.human + self.robot for t in lv]
 
-    def to_json(self) -> dict[str, list[list[str]]]:
-        return {"human": [list(x) for x in self.human], "robot": [list(x) for x in self.robot]}
-
 
 def from_plan(plan: Plan) -> Schedule:
     """The nominal schedule of a plan (empty levels are dropped by the planner)."""
