@@ -9,7 +9,7 @@ job's plan reads the real values.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import replace
 
 from cellctl.core.model import Agent
@@ -128,57 +128,55 @@ def _moved(ex: Execution, schedule: Schedule, task: str) -> Execution:
 
 
 def _human_delegate(ex: Execution, ctx: Context, m: Message) -> tuple[Execution, list[Action]]:
-    task = m.task if m.task is not None else ex.human
-    bad = _check_task(ex, ctx, m, task, "the human has no task in hand")
-    if bad is not None:
-        return ex, [bad]
-    assert task is not None
-    where = ex.schedule.find(task)
-    in_hand = ex.human == task
-    if not in_hand and (where is None or where[0] is not Agent.HUMAN):
-        owner = "the robot's" if ex.robot == task or (where and where[0] is Agent.ROBOT) \
-            else "no one's"
-        return ex, [_refuse(m, ReplyCode.NOT_ALLOWED,
-                            f"{task} is not in the human's schedule (it is {owner})", task)]
-    if not ctx.able(Agent.ROBOT, task):
-        return ex, [_refuse(m, ReplyCode.NOT_ABLE, f"the robot is not able to do {task}", task)]
-    new = ex.holding(Agent.HUMAN, None) if in_hand else ex
-    new = _moved(new, append(remove(new.schedule, task), Agent.ROBOT, ex.level, [task]), task)
-    why = _would_block(ex, ctx, new, task)
-    if why is not None:
-        return ex, [_refuse(m, ReplyCode.NOT_ALLOWED, why, task)]
-    acts: list[Action] = [_accept(m, f"{task} delegated to the robot (level {ex.level + 1})",
-                                  task)]
-    if in_hand:
-        acts.append(Withdraw(task))
+    """Delegate: a task of the human's goes to the end of the robot's level."""
+    new, acts, in_hand = _hand_over(
+        ex, ctx, m, Agent.HUMAN, "delegated",
+        lambda s, task: append(s, Agent.ROBOT, ex.level, [task]))
+    if in_hand is not None:
+        acts.append(Withdraw(in_hand))
     return new, acts
 
 
 def _reassign(ex: Execution, ctx: Context, m: Message) -> tuple[Execution, list[Action]]:
-    task = m.task if m.task is not None else ex.robot
-    bad = _check_task(ex, ctx, m, task, "the robot has no task in hand")
+    """Reassign: a task of the robot's becomes the human's next one (aborted if running)."""
+    new, acts, running = _hand_over(
+        ex, ctx, m, Agent.ROBOT, "reassigned",
+        lambda s, task: push_front(s, Agent.HUMAN, ex.level, task))
+    if running is not None:
+        acts += [AbortRobot(running, "reassign"), HomeRobot("reassign")]
+    return new, acts
+
+
+def _hand_over(ex: Execution, ctx: Context, m: Message, source: Agent, verb: str,
+               place: Callable[[Schedule, str], Schedule]
+               ) -> tuple[Execution, list[Action], str | None]:
+    """Move a task of `source`'s (in hand or waiting) to the other agent: delegate and
+    reassign differ only in where the task lands and what stops the one in hand. The new
+    execution, the actions (a refusal leaves `ex`) and the task if it was in hand."""
+    target = source.other
+    task = m.task if m.task is not None else ex.in_hand(source)
+    bad = _check_task(ex, ctx, m, task, f"the {source} has no task in hand")
     if bad is not None:
-        return ex, [bad]
+        return ex, [bad], None
     assert task is not None
     where = ex.schedule.find(task)
-    running = ex.robot == task
-    if not running and (where is None or where[0] is not Agent.ROBOT):
-        owner = "the human's" if ex.human == task or (where and where[0] is Agent.HUMAN) \
-            else "no one's"
+    in_hand = ex.in_hand(source) == task
+    if not in_hand and (where is None or where[0] is not source):
+        owner = f"the {target}'s" if ex.in_hand(target) == task or (
+            where and where[0] is target) else "no one's"
         return ex, [_refuse(m, ReplyCode.NOT_ALLOWED,
-                            f"{task} is not in the robot's schedule (it is {owner})", task)]
-    if not ctx.able(Agent.HUMAN, task):
-        return ex, [_refuse(m, ReplyCode.NOT_ABLE, f"the human is not able to do {task}", task)]
-    new = ex.holding(Agent.ROBOT, None) if running else ex
-    new = _moved(new, push_front(remove(new.schedule, task), Agent.HUMAN, ex.level, task), task)
+                            f"{task} is not in the {source}'s schedule (it is {owner})",
+                            task)], None
+    if not ctx.able(target, task):
+        return ex, [_refuse(m, ReplyCode.NOT_ABLE, f"the {target} is not able to do {task}",
+                            task)], None
+    new = ex.holding(source, None) if in_hand else ex
+    new = _moved(new, place(remove(new.schedule, task), task), task)
     why = _would_block(ex, ctx, new, task)
     if why is not None:
-        return ex, [_refuse(m, ReplyCode.NOT_ALLOWED, why, task)]
-    acts: list[Action] = [_accept(m, f"{task} reassigned to the human (level {ex.level + 1})",
-                                  task)]
-    if running:
-        acts += [AbortRobot(task, "reassign"), HomeRobot("reassign")]
-    return new, acts
+        return ex, [_refuse(m, ReplyCode.NOT_ALLOWED, why, task)], None
+    accept = _accept(m, f"{task} {verb} to the {target} (level {ex.level + 1})", task)
+    return new, [accept], task if in_hand else None
 
 
 def _robot_delegate(ex: Execution, ctx: Context, m: Message) -> tuple[Execution, list[Action]]:
