@@ -60,20 +60,9 @@ def communicate(ex: Execution, ctx: Context, messages: Iterable[Message]
 
 def handle(ex: Execution, ctx: Context, m: Message) -> tuple[Execution, list[Action]]:
     """One message: the new execution state and the actions it asks for (an Answer first)."""
-    if m.source is Agent.HUMAN:
-        if m.kind == "done":
-            return _done(ex, ctx, m, Agent.HUMAN)
-        if m.kind == "delegate":
-            return _human_delegate(ex, ctx, m)
-        if m.kind == "reassign":
-            return _reassign(ex, ctx, m)
-    else:
-        if m.kind == "done":
-            return _done(ex, ctx, m, Agent.ROBOT)
-        if m.kind == "delegate":
-            return _robot_delegate(ex, ctx, m)
-        if m.kind == "interrupted":
-            return _robot_interrupted(ex, ctx, m)
+    handler = _HANDLERS.get((m.source, m.kind))
+    if handler is not None:
+        return handler(ex, ctx, m)
     return ex, [_refuse(m, ReplyCode.NOT_ALLOWED, f"unknown message {m.kind!r}", m.task)]
 
 
@@ -209,3 +198,14 @@ def _robot_interrupted(ex: Execution, ctx: Context, m: Message
     new = ex.holding(Agent.ROBOT, None)
     new = _moved(new, push_front(new.schedule, Agent.ROBOT, ex.level, task), task)
     return new, [_accept(m, f"{task} interrupted ({m.why}): the robot redoes it", task)]
+
+
+Handler = Callable[[Execution, Context, Message], tuple[Execution, list[Action]]]
+_HANDLERS: dict[tuple[Agent, str], Handler] = {
+    (Agent.HUMAN, "done"): lambda ex, ctx, m: _done(ex, ctx, m, Agent.HUMAN),
+    (Agent.HUMAN, "delegate"): _human_delegate,
+    (Agent.HUMAN, "reassign"): _reassign,
+    (Agent.ROBOT, "done"): lambda ex, ctx, m: _done(ex, ctx, m, Agent.ROBOT),
+    (Agent.ROBOT, "delegate"): _robot_delegate,
+    (Agent.ROBOT, "interrupted"): _robot_interrupted,
+}
