@@ -19,6 +19,7 @@ from cellctl.core.scheduler import execution as ex_
 from cellctl.core.scheduler.dynamic import ScanInputs, reschedule_live, step
 from cellctl.core.scheduler.execution import Context, Execution, context
 from cellctl.core.scheduler.schedule import from_plan, peek
+from cellctl.core.score import planned_pause_end
 from statecharts.base import Chart
 from statecharts.commands import (
     CellFault,
@@ -370,20 +371,3 @@ class CellChart(Chart):
 
     def end_shift(self, event: Any) -> None:
         self.emit(ShiftEnded(self.now, self.jq))
-
-
-def planned_pause_end(plan: Plan, cell: Cell) -> float | None:
-    """The plan's c when it holds a pause (c above the nominal level loads), else None.
-
-    The MILP may make c_l exceed the loads so that an average metric stays under its bound
-    (the paper's pause); the job then does not end before c, or the real metric the next plan
-    reads would be over the bound by construction.
-    """
-    if plan.cycle_time is None:
-        return None
-    loads = 0.0
-    for lv in plan.levels:
-        h = sum(cell.tasks[t].time(Agent.HUMAN) for t in lv.human)
-        r = sum(cell.tasks[t].time(Agent.ROBOT) for t in lv.robot)
-        loads += max(h, r)
-    return plan.cycle_time if plan.cycle_time > loads + 1e-6 else None

@@ -10,34 +10,48 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
-from cellctl.core.model import Cell, JobQualityState, Metric, MetricState
+from cellctl.core.model import Cell, JobQualityState, Metric, MetricKind, MetricState
 
 
 @dataclass(frozen=True)
 class HumanWork:
-    """One task the human did (or is planned to do): its duration and its loads."""
+    """One task the human did (or is planned to do) and how long it took (or is to take)."""
 
     task: str
     duration: float
 
 
+def human_load(kind: MetricKind, work: Iterable[tuple[float, float]]) -> float:
+    """A metric's load from the human's tasks, given as (t_Hi, k_im) pairs: sum k (summed),
+    sum t*k (average)."""
+    if kind == "summed":
+        return sum(k for _, k in work)
+    return sum(t * k for t, k in work)
+
+
+def metric_formula(kind: MetricKind, state: MetricState, load: float, c: float) -> float:
+    """K_m = K_m0 + load (summed), K_m,av = (t_e K_m0 + load) / (t_m + c) (average)."""
+    if kind == "summed":
+        return state.k0 + load
+    den = state.t_m + c
+    return (state.t_e * state.k0 + load) / den if den > 0 else 0.0
+
+
+def least_cycle_time(state: MetricState, load: float, bound: float) -> float:
+    """The c at which an average metric meets its bound: the paper's pause fills up to it."""
+    return (state.t_e * state.k0 + load) / bound - state.t_m
+
+
+def work_load(cell: Cell, metric: Metric, work: Iterable[HumanWork]) -> float:
+    """`human_load` of the work the human really did (real durations)."""
+    return human_load(metric.kind, ((w.duration, cell.tasks[w.task].load(metric.name))
+                                    for w in work))
+
+
 def metric_value(metric: Metric, state: MetricState, cell: Cell, work: Iterable[HumanWork],
                  c: float) -> float:
     """K_m (summed) or K_m,av (average) after a job of cycle time c with the given human work."""
-    work = list(work)
-    if metric.kind == "summed":
-        return state.k0 + sum(cell.tasks[w.task].load(metric.name) for w in work)
-    num = state.t_e * state.k0 + sum(
-        w.duration * cell.tasks[w.task].load(metric.name) for w in work
-    )
-    den = state.t_m + c
-    return num / den if den > 0 else 0.0
-
-
-def metric_values(cell: Cell, state: JobQualityState, work: Iterable[HumanWork], c: float
-                  ) -> dict[str, float]:
-    work = list(work)
-    return {m.name: metric_value(m, state.get(m.name), cell, work, c) for m in cell.metrics}
+    return metric_formula(metric.kind, state, work_load(cell, metric, work), c)
 
 
 @dataclass(frozen=True)
@@ -94,13 +108,7 @@ def windowed_state(cell: Cell, history: Iterable[JobRecord]) -> JobQualityState:
 
 def job_record(cell: Cell, work: Iterable[HumanWork], c: float) -> JobRecord:
     work = list(work)
-    load = {}
-    for m in cell.metrics:
-        if m.kind == "summed":
-            load[m.name] = sum(cell.tasks[w.task].load(m.name) for w in work)
-        else:
-            load[m.name] = sum(w.duration * cell.tasks[w.task].load(m.name) for w in work)
-    return JobRecord(c=c, load=load)
+    return JobRecord(c=c, load={m.name: work_load(cell, m, work) for m in cell.metrics})
 
 
 def initial_state(k0: Mapping[str, float] | None = None, elapsed: float = 0.0,

@@ -17,7 +17,7 @@ from __future__ import annotations
 from typing import Any
 
 from cellctl.core.model import Cell, Level, Plan
-from statecharts.cell import planned_pause_end
+from cellctl.core.score import planned_pause_end
 
 
 def _plan(j: dict[str, Any]) -> Plan:

@@ -12,8 +12,9 @@ import pytest
 import structlog
 
 from cellctl.core.cellfile import load_cell, parse_cell
-from cellctl.core.model import Agent, Cell, Level, Plan
+from cellctl.core.model import Cell, Plan
 from cellctl.core.scenario import Scenario, parse_scenario
+from cellctl.core.score import cell_time, nominal_levels
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # helpers: exec_cases
@@ -31,13 +32,9 @@ def _quiet_logs() -> None:
 
 def make_plan(cell: Cell, job: str, human: list[list[str]], robot: list[list[str]]) -> Plan:
     """A plan written out by hand; each level's cycle time is its largest nominal load."""
-    levels = []
-    for h, r in zip(human, robot, strict=True):
-        load_h = sum(cell.tasks[t].time(Agent.HUMAN) for t in h)
-        load_r = sum(cell.tasks[t].time(Agent.ROBOT) for t in r)
-        levels.append(Level(cycle_time=max(load_h, load_r), human=tuple(h), robot=tuple(r)))
+    levels = nominal_levels(cell_time(cell), list(zip(human, robot, strict=True)))
     c = sum(lv.cycle_time for lv in levels)
-    return Plan(job=job, status="optimal", objective=None, cycle_time=c, levels=tuple(levels),
+    return Plan(job=job, status="optimal", objective=None, cycle_time=c, levels=levels,
                 metrics={}, solver="hand", solve_time_s=0.0, gap=0.0)
 
 

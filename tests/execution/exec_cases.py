@@ -12,8 +12,9 @@ from typing import Any
 from hypothesis import strategies as st
 
 from cellctl.core.cellfile import parse_cell
-from cellctl.core.model import Agent, Cell, Level, Plan
+from cellctl.core.model import Agent, Cell, Plan
 from cellctl.core.scenario import Scenario, parse_scenario
+from cellctl.core.score import cell_time, nominal_levels
 
 SCAN_MS = 250
 EPS = 1e-6
@@ -54,15 +55,9 @@ def cases(draw: Any, slower_only: bool = False, robot_slower: bool = False
         able = [a for a in (Agent.HUMAN, Agent.ROBOT) if cell.tasks[t].able(a)]
         agent = draw(st.sampled_from(able))
         (lv_h if agent is Agent.HUMAN else lv_r)[level[t]].append(t)
-    levels = []
-    for h, r in zip(lv_h, lv_r, strict=True):
-        if not h and not r:
-            continue
-        load = max(sum(cell.tasks[t].time(Agent.HUMAN) for t in h),
-                   sum(cell.tasks[t].time(Agent.ROBOT) for t in r))
-        levels.append(Level(cycle_time=load, human=tuple(h), robot=tuple(r)))
+    levels = nominal_levels(cell_time(cell), list(zip(lv_h, lv_r, strict=True)))
     plan = Plan(job="J", status="optimal", objective=None,
-                cycle_time=sum(lv.cycle_time for lv in levels), levels=tuple(levels),
+                cycle_time=sum(lv.cycle_time for lv in levels), levels=levels,
                 metrics={}, solver="hand", solve_time_s=0.0, gap=0.0)
     factors = [1.0, 1.5, 2.0, 2.5, 3.0] if slower_only else [0.5, 1.0, 1.5, 2.0]
     hd = {t: cell.tasks[t].time(Agent.HUMAN) * draw(st.sampled_from(factors))
@@ -108,10 +103,7 @@ def robot_overrun_cases(draw: Any) -> tuple[Cell, Plan, Scenario]:
             "metrics": [{"name": "w", "kind": "summed", "bound": 100.0}],
             "tasks": tasks, "jobs": {"J": {"tasks": names}}, "shift": {"jobs": ["J"]}}
     cell = parse_cell(data)
-    levels = tuple(Level(cycle_time=max(sum(cell.tasks[t].time(Agent.HUMAN) for t in h),
-                                        sum(cell.tasks[t].time(Agent.ROBOT) for t in r)),
-                         human=tuple(h), robot=tuple(r))
-                   for h, r in zip(human_l, robot_l, strict=True))
+    levels = nominal_levels(cell_time(cell), list(zip(human_l, robot_l, strict=True)))
     plan = Plan(job="J", status="optimal", objective=None,
                 cycle_time=sum(lv.cycle_time for lv in levels), levels=levels,
                 metrics={}, solver="hand", solve_time_s=0.0, gap=0.0)

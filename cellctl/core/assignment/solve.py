@@ -44,6 +44,7 @@ from cellctl.core.model import (
     MetricValue,
     Plan,
 )
+from cellctl.core.score import evaluate, within_bounds
 
 __all__ = ["SolverUnavailable", "solve_job", "solve_instance", "evaluate"]
 
@@ -142,7 +143,7 @@ def solve_instance(inst: Instance, *, solver: str = "cbc", time_limit_s: float =
                     metrics={}, solver=solver, solve_time_s=elapsed, gap=None, reason=reason)
 
     plans = [(evaluate(inst, _groups(inst, chosen)), chosen) for chosen in candidates]
-    plans = [p for p in plans if _within_bounds(p[0][2])]
+    plans = [p for p in plans if within_bounds(p[0][2])]
     if not plans:
         return Plan(job=inst.job, status="error", objective=None, cycle_time=None, levels=(),
                     metrics={}, solver=solver, solve_time_s=elapsed, gap=None,
@@ -152,7 +153,7 @@ def solve_instance(inst: Instance, *, solver: str = "cbc", time_limit_s: float =
         better = evaluate(inst, improve_by_windows(inst, _groups(inst, chosen),
                                                    deadline - _READBACK_S,
                                                    lambda w, g: evaluate(w, g)[1]))
-        if _within_bounds(better[2]) and better[1] < objective:
+        if within_bounds(better[2]) and better[1] < objective:
             plan_levels, objective, metrics = better
         elapsed = time.perf_counter() - t0
     if opt and canonical:
@@ -179,7 +180,7 @@ def _objective_of(inst: Instance, chosen: set[tuple[Agent, str, int]] | None) ->
     if chosen is None:
         return None
     _, objective, metrics = evaluate(inst, _groups(inst, chosen))
-    return objective if _within_bounds(metrics) else None
+    return objective if within_bounds(metrics) else None
 
 
 def _exact_plan(inst: Instance, ex: ExactResult, solver: str, t0: float) -> Plan:
@@ -205,7 +206,7 @@ def _canonical(inst: Instance, f: Formulation, chosen: set[tuple[Agent, str, int
     if res is None:
         return None
     ev = evaluate(inst, _groups(inst, res[0]))
-    if not _within_bounds(ev[2]) or ev[1] > objective_cap(objective):
+    if not within_bounds(ev[2]) or ev[1] > objective_cap(objective):
         return None
     return ev
 
@@ -220,16 +221,12 @@ def _start_only(inst: Instance, start: set[tuple[Agent, str, int]], solver: str,
                 t0: float) -> Plan | None:
     """The starting plan as the answer when the deadline leaves no time for the MILP."""
     plan_levels, objective, metrics = evaluate(inst, _groups(inst, start))
-    if not _within_bounds(metrics):
+    if not within_bounds(metrics):
         return None
     gap = _gap(objective, simple_bound(inst))
     return Plan(job=inst.job, status="feasible", objective=objective,
                 cycle_time=sum(lv.cycle_time for lv in plan_levels), levels=plan_levels,
                 metrics=metrics, solver=solver, solve_time_s=time.perf_counter() - t0, gap=gap)
-
-
-def _within_bounds(metrics: dict[str, MetricValue]) -> bool:
-    return all(v.value <= v.bound + _EPS for v in metrics.values())
 
 
 def _gap(objective: float, bound: float) -> float:
@@ -268,43 +265,3 @@ def _groups(inst: Instance, chosen: set[tuple[Agent, str, int]]
         groups.append((tuple(i for a, i in items if a is Agent.HUMAN),
                        tuple(i for a, i in items if a is Agent.ROBOT)))
     return groups
-
-
-def evaluate(inst: Instance, groups: list[tuple[tuple[str, ...], tuple[str, ...]]]
-             ) -> tuple[tuple[Level, ...], float, dict[str, MetricValue]]:
-    """Levels with their cycle times, objective and predicted metrics of a level assignment.
-
-    Each level lasts as long as its longer agent; if an average metric needs a longer cycle
-    (the paper's pause), the missing time is added to the last level.
-    """
-    groups = [g for g in groups if g[0] or g[1]]
-    cts = [max(sum(inst.time[Agent.HUMAN, i] for i in h),
-               sum(inst.time[Agent.ROBOT, i] for i in r)) for h, r in groups]
-    human = [i for h, _ in groups for i in h]
-    c = sum(cts)
-    for met in inst.metrics:
-        if met.kind != "average":
-            continue
-        st = inst.metric_state(met.name)
-        num = st.t_e * st.k0 + sum(inst.time[Agent.HUMAN, i] * inst.load[met.name, i]
-                                   for i in human)
-        need = num / met.bound - st.t_m
-        if need > c + _EPS and cts:
-            cts[-1] += need - c
-            c = need
-    levels = tuple(Level(cycle_time=ct, human=h, robot=r) for ct, (h, r) in zip(cts, groups,
-                                                                             strict=True))
-    cost = sum(inst.cost[Agent.HUMAN, i] for h, _ in groups for i in h) + sum(
-        inst.cost[Agent.ROBOT, i] for _, r in groups for i in r)
-    objective = cost + c / inst.t_amax
-    metrics = {}
-    for met in inst.metrics:
-        st = inst.metric_state(met.name)
-        if met.kind == "summed":
-            value = st.k0 + sum(inst.load[met.name, i] for i in human)
-        else:
-            num = st.t_e * st.k0 + sum(inst.time[Agent.HUMAN, i] * inst.load[met.name, i]
-                                       for i in human)
-            value = num / (st.t_m + c) if st.t_m + c > 0 else 0.0
-        metrics[met.name] = MetricValue(kind=met.kind, value=value, bound=met.bound)
-    return levels, objective, metrics

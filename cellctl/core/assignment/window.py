@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from cellctl.core.assignment.exact import solve_exact
 from cellctl.core.assignment.instance import Instance
 from cellctl.core.model import Agent, MetricState
+from cellctl.core.score import instance_time, level_cycle_time
 
 WINDOW_TASKS = 13  # tasks per window, at most: the exact search answers in ~10-50 ms there
 WINDOW_S = 0.25  # one window's exact search, at most
@@ -48,8 +49,7 @@ def window_instance(inst: Instance, groups: Groups, a: int, b: int) -> WindowIns
     inside = {i for h, r in groups[a:b + 1] for i in h + r}
     out = groups[:a] + groups[b + 1:]
     human_out = [i for h, _ in out for i in h]
-    c_out = sum(max(sum(inst.time[Agent.HUMAN, i] for i in h),
-                    sum(inst.time[Agent.ROBOT, i] for i in r)) for h, r in out)
+    c_out = sum(level_cycle_time(instance_time(inst), h, r) for h, r in out)
     state: dict[str, MetricState] = {}
     for m in inst.metrics:
         st = inst.metric_state(m.name)
