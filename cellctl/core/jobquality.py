@@ -7,10 +7,11 @@ truth: K_m0, t_e, t_m in a JobQualityState.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+import math
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
-from cellctl.core.model import Cell, JobQualityState, Metric, MetricKind, MetricState
+from cellctl.core.model import Cell, JobQualityState, Metric, MetricKind, MetricState, Stretch
 
 
 @dataclass(frozen=True)
@@ -54,61 +55,53 @@ def metric_value(metric: Metric, state: MetricState, cell: Cell, work: Iterable[
     return metric_formula(metric.kind, state, work_load(cell, metric, work), c)
 
 
-@dataclass(frozen=True)
-class JobRecord:
-    """What one finished job contributed to each metric, for windowed metrics."""
-
-    c: float
-    load: Mapping[str, float]  # summed: sum k ; average: sum t*k
-
-
 def update_state(cell: Cell, state: JobQualityState, work: Iterable[HumanWork], c: float
                  ) -> JobQualityState:
-    """updateJQ for a whole-shift window: fold one finished job (real c, real durations) in.
+    """updateJQ: fold one finished job (real c, real durations) into the shift state.
 
-    Average metrics: K0' = K_av over (t_m + c), t_e' = t_m' = t_m + c. Summed: K0' = K0 + sum k.
+    Whole shift (no window): average K0' = K_av over (t_m + c), t_e' = t_m' = t_m + c; summed
+    K0' = K0 + sum k. With a window: each metric over the last `window_s` seconds of jobs
+    (`over_window`), the state's own K0 over t_m standing for the time before the first job.
     """
     work = list(work)
-    out = {}
+    out: dict[str, MetricState] = {}
+    recent: dict[str, tuple[Stretch, ...]] = {}
     for m in cell.metrics:
         s = state.get(m.name)
-        value = metric_value(m, s, cell, work, c)
-        if m.kind == "summed":
-            out[m.name] = MetricState(k0=value, t_e=s.t_e + c, t_m=s.t_m + c)
-        else:
-            out[m.name] = MetricState(k0=value, t_e=s.t_m + c, t_m=s.t_m + c)
-    return JobQualityState(metrics=out)
+        load = work_load(cell, m, work)
+        if m.window_s is not None:
+            before = state.recent.get(m.name)
+            if before is None:  # the first job folded: what the state held came before it
+                before = ((s.t_m, s.t_e * s.k0 if m.kind == "average" else s.k0),) \
+                    if s.t_m > 0 or s.k0 else ()
+            out[m.name], recent[m.name] = over_window(m, before + ((c, load),))
+            continue
+        value = metric_formula(m.kind, s, load, c)
+        t_e = s.t_e + c if m.kind == "summed" else s.t_m + c
+        out[m.name] = MetricState(k0=value, t_e=t_e, t_m=s.t_m + c)
+    return JobQualityState(metrics=out, recent=recent)
 
 
-def windowed_state(cell: Cell, history: Iterable[JobRecord]) -> JobQualityState:
-    """The state from a shift's job history, each metric over its window (whole shift if None).
+def over_window(metric: Metric, jobs: Sequence[Stretch]) -> tuple[MetricState, tuple[Stretch, ...]]:
+    """A metric over its window from its jobs' (c, load), oldest first; and the jobs kept.
 
-    A window keeps the most recent jobs whose cycle times fit in it; the job that straddles the
-    window's start counts in proportion to the part of it inside the window.
+    The window holds the most recent jobs whose cycle times fit in it; the job that straddles
+    its start counts in proportion to the part of it inside (its load spread evenly over its
+    c). Summed: K0 = the loads inside; average: K0 = those loads over the time inside. Jobs
+    wholly before the window are dropped: the window only slides forward.
     """
-    history = list(history)
-    out = {}
-    for m in cell.metrics:
-        span = 0.0
-        total = 0.0
-        for rec in reversed(history):
-            share = 1.0
-            if m.window_s is not None and span + rec.c > m.window_s:
-                share = max(0.0, (m.window_s - span) / rec.c) if rec.c > 0 else 0.0
-            total += share * rec.load.get(m.name, 0.0)
-            span += share * rec.c
-            if share < 1.0:
-                break
-        if m.kind == "summed":
-            out[m.name] = MetricState(k0=total, t_e=span, t_m=span)
-        else:
-            out[m.name] = MetricState(k0=total / span if span > 0 else 0.0, t_e=span, t_m=span)
-    return JobQualityState(metrics=out)
-
-
-def job_record(cell: Cell, work: Iterable[HumanWork], c: float) -> JobRecord:
-    work = list(work)
-    return JobRecord(c=c, load={m.name: work_load(cell, m, work) for m in cell.metrics})
+    window = metric.window_s if metric.window_s is not None else math.inf
+    span = total = 0.0
+    kept = 0
+    for c, load in reversed(jobs):
+        share = 1.0 if span + c <= window else max(0.0, (window - span) / c)
+        total += share * load
+        span += share * c
+        kept += 1
+        if share < 1.0:
+            break
+    k0 = total if metric.kind == "summed" else (total / span if span > 0 else 0.0)
+    return MetricState(k0=k0, t_e=span, t_m=span), tuple(jobs[len(jobs) - kept:])
 
 
 def initial_state(k0: Mapping[str, float] | None = None, elapsed: float = 0.0,

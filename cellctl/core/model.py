@@ -167,11 +167,19 @@ class MetricState:
     t_m: float = 0.0
 
 
+Stretch = tuple[float, float]  # one finished job in a metric's window: (its c, its load)
+
+
 @dataclass(frozen=True)
 class JobQualityState:
-    """The shift's job-quality state that the next job's plan starts from."""
+    """The shift's job-quality state that the next job's plan starts from.
+
+    `recent` keeps, for each metric with a window, the jobs that still reach into it (oldest
+    first), so the next updateJQ can slide the window; whole-shift metrics need none.
+    """
 
     metrics: Mapping[str, MetricState] = field(default_factory=dict)
+    recent: Mapping[str, tuple[Stretch, ...]] = field(default_factory=dict)
 
     def get(self, name: str) -> MetricState:
         return self.metrics.get(name, MetricState())

@@ -39,11 +39,16 @@ def _r(t: float) -> float:
 
 
 def state_to_json(state: JobQualityState) -> dict[str, list[float]]:
-    return {n: [s.k0, s.t_e, s.t_m] for n, s in state.metrics.items()}
+    """Each metric as [K0, t_e, t_m], then for a windowed metric its recent jobs' c, load."""
+    return {n: [s.k0, s.t_e, s.t_m, *(x for job in state.recent.get(n, ()) for x in job)]
+            for n, s in state.metrics.items()}
 
 
 def state_from_json(d: dict[str, list[float]]) -> JobQualityState:
-    return JobQualityState({n: MetricState(*map(float, v)) for n, v in d.items()})
+    metrics = {n: MetricState(*map(float, v[:3])) for n, v in d.items()}
+    recent = {n: tuple((float(v[k]), float(v[k + 1])) for k in range(3, len(v) - 1, 2))
+              for n, v in d.items() if len(v) > 3}
+    return JobQualityState(metrics, recent)
 
 
 def to_record(cmd: Any, level: int | None) -> Record | None:
