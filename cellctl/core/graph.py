@@ -36,13 +36,26 @@ def find_cycle(preds: Mapping[str, Sequence[str]]) -> list[str] | None:
     return None
 
 
+def predecessors(nodes: Sequence[str], edges: Iterable[tuple[str, str]]
+                 ) -> dict[str, list[str]]:
+    """Each node's direct predecessors (edges i -> j), in edge order: the one place the map is
+    built from edges."""
+    preds: dict[str, list[str]] = {n: [] for n in nodes}
+    for i, j in edges:
+        preds[j].append(i)
+    return preds
+
+
+def successors(nodes: Sequence[str], edges: Iterable[tuple[str, str]]) -> dict[str, list[str]]:
+    """Each node's direct successors, in edge order."""
+    return predecessors(nodes, ((j, i) for i, j in edges))
+
+
 def topological_order(nodes: Sequence[str], edges: Iterable[tuple[str, str]]) -> list[str]:
     """Kahn's order, ties broken by the given node order (deterministic)."""
-    succ: dict[str, list[str]] = {n: [] for n in nodes}
-    indeg = {n: 0 for n in nodes}
-    for i, j in edges:
-        succ[i].append(j)
-        indeg[j] += 1
+    edges = list(edges)
+    succ = successors(nodes, edges)
+    indeg = {n: len(p) for n, p in predecessors(nodes, edges).items()}
     pos = {n: k for k, n in enumerate(nodes)}
     ready = sorted((n for n in nodes if indeg[n] == 0), key=pos.__getitem__)
     out: list[str] = []
@@ -62,9 +75,7 @@ def topological_order(nodes: Sequence[str], edges: Iterable[tuple[str, str]]) ->
 def ancestors(nodes: Sequence[str], edges: Iterable[tuple[str, str]]) -> dict[str, set[str]]:
     """For every node, all nodes that must come before it (transitively)."""
     edges = list(edges)
-    preds: dict[str, list[str]] = {n: [] for n in nodes}
-    for i, j in edges:
-        preds[j].append(i)
+    preds = predecessors(nodes, edges)
     anc: dict[str, set[str]] = {}
     for n in topological_order(nodes, edges):
         s: set[str] = set()
@@ -81,9 +92,7 @@ def transitive_reduction(
     """The edges i -> j not implied by a longer path (deduplicated, input order kept)."""
     edges = list(dict.fromkeys(edges))
     anc = ancestors(nodes, edges)
-    preds: dict[str, set[str]] = {n: set() for n in nodes}
-    for i, j in edges:
-        preds[j].add(i)
+    preds = predecessors(nodes, edges)
     keep = []
     for i, j in edges:
         if not any(i in anc[k] for k in preds[j] if k != i):
@@ -94,9 +103,7 @@ def transitive_reduction(
 def depths(nodes: Sequence[str], edges: Iterable[tuple[str, str]]) -> dict[str, int]:
     """Longest chain of predecessors ending at each node, counted in nodes (roots: 1)."""
     edges = list(edges)
-    preds: dict[str, list[str]] = {n: [] for n in nodes}
-    for i, j in edges:
-        preds[j].append(i)
+    preds = predecessors(nodes, edges)
     d: dict[str, int] = {}
     for n in topological_order(nodes, edges):
         d[n] = 1 + max((d[p] for p in preds[n]), default=0)

@@ -145,6 +145,13 @@ class Cell:
         j = self.jobs[job] if isinstance(job, str) else job
         return [self.tasks[t] for t in j.tasks]
 
+    def predecessors(self, job: str | Job) -> dict[str, tuple[str, ...]]:
+        """Each job task's predecessors inside the job (a job ignores the ones it lacks),
+        in job order: the one place a job's precedences are read from its tasks' `after`."""
+        j = self.jobs[job] if isinstance(job, str) else job
+        names = set(j.tasks)
+        return {t: tuple(p for p in self.tasks[t].after if p in names) for t in j.tasks}
+
     def task_by_number(self, number: int) -> Task | None:
         for t in self.tasks.values():
             if t.number == number:

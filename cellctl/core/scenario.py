@@ -247,8 +247,9 @@ def _check_plan(ck: Checker, cell: Cell, job: str, sides: Mapping[Agent, GivenLe
     missing = [t for t in names if t not in level]
     if missing:
         ck.bad(where, f"does not place {', '.join(missing)}")
+    preds = cell.predecessors(job)
     for t, li in level.items():
-        for p in cell.tasks[t].after:
+        for p in preds[t]:
             if p in level and level[p] >= li:
                 ck.bad(where, f"{t} (level {li + 1}) must be in a later level than its "
                        f"predecessor {p} (level {level[p] + 1})")

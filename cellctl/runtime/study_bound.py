@@ -48,8 +48,7 @@ def job_bound(cell: Cell, j: dict[str, Any], *, human_order: bool = False) -> fl
             if e["outcome"] == "done"}
     human = sum(d for a, d in done.values() if a == "human")
     robot = sum(e["end"] - e["start"] for e in j["timeline"] if e["agent"] == "robot")
-    names = set(cell.jobs[j["job"]].tasks)
-    preds = {t: tuple(p for p in cell.tasks[t].after if p in names) for t in names}
+    preds = cell.predecessors(j["job"])
     if human_order:
         chain = [e["task"] for e in sorted(j["timeline"], key=lambda e: e["start"])
                  if e["agent"] == "human" and e["outcome"] == "done"]

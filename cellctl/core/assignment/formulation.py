@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import mip
 
 from cellctl.core.assignment.instance import Instance
+from cellctl.core.graph import ancestors, predecessors, successors
 from cellctl.core.model import AGENTS, Agent
 
 LINK_MAX_TASKS = 10  # level-link cut and chain cuts up to here, path bounds above
@@ -232,8 +233,8 @@ def _key(x: dict[tuple[Agent, str, int], mip.Var], task: str) -> mip.LinExpr:
 def identical_pairs(inst: Instance) -> list[tuple[str, str]]:
     """Consecutive pairs of interchangeable tasks: same times, costs, loads, neighbours."""
     red = inst.reduced_edges()
-    preds = {i: frozenset(p for p, q in red if q == i) for i in inst.tasks}
-    succs = {i: frozenset(q for p, q in red if p == i) for i in inst.tasks}
+    preds = {i: frozenset(p) for i, p in predecessors(inst.tasks, red).items()}
+    succs = {i: frozenset(s) for i, s in successors(inst.tasks, red).items()}
 
     def signature(i: str) -> tuple:
         return (
@@ -253,11 +254,7 @@ def chains(inst: Instance) -> list[frozenset[str]]:
     """For every task, a longest chain (by the smaller nominal time) through it; deduplicated."""
     order = inst.order()
     w = {i: min(inst.time[a, i] for a in inst.agents(i)) for i in inst.tasks}
-    preds: dict[str, list[str]] = {i: [] for i in inst.tasks}
-    succs: dict[str, list[str]] = {i: [] for i in inst.tasks}
-    for i, j in inst.edges:
-        preds[j].append(i)
-        succs[i].append(j)
+    preds, succs = inst.predecessors(), inst.successors()
     head: dict[str, tuple[float, list[str]]] = {}
     for i in order:
         best = max((head[p] for p in preds[i]), key=lambda t: t[0], default=(0.0, []))
@@ -293,12 +290,7 @@ def _path_bounds(inst: Instance, f: Formulation) -> None:
     def work(a: Agent, tasks: set[str]) -> mip.LinExpr:
         return mip.xsum(inst.time[a, k] * v for k in tasks for b, v in by_task[k] if b is a)
 
-    preds: dict[str, set[str]] = {i: set() for i in inst.tasks}
-    for i, j in inst.edges:
-        preds[j].add(i)
-    anc: dict[str, set[str]] = {}
-    for i in inst.order():
-        anc[i] = set(preds[i]).union(*(anc[p] for p in preds[i]))
+    anc = ancestors(inst.tasks, inst.edges)
     desc: dict[str, set[str]] = {i: set() for i in inst.tasks}
     for i, s in anc.items():
         for p in s:

@@ -9,7 +9,14 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
-from cellctl.core.graph import depths, heights, topological_order, transitive_reduction
+from cellctl.core.graph import (
+    depths,
+    heights,
+    predecessors,
+    successors,
+    topological_order,
+    transitive_reduction,
+)
 from cellctl.core.model import AGENTS, Agent, Cell, JobQualityState, Metric, MetricState
 
 
@@ -44,6 +51,12 @@ class Instance:
     def heights(self) -> dict[str, int]:
         return heights(self.tasks, self.edges)
 
+    def predecessors(self) -> dict[str, list[str]]:
+        return predecessors(self.tasks, self.edges)
+
+    def successors(self) -> dict[str, list[str]]:
+        return successors(self.tasks, self.edges)
+
     def order(self) -> list[str]:
         return topological_order(self.tasks, self.edges)
 
@@ -53,7 +66,7 @@ class Instance:
 
 def build_instance(cell: Cell, job: str, state: JobQualityState | None = None) -> Instance:
     j = cell.jobs[job]
-    names = set(j.tasks)
+    preds = cell.predecessors(j)
     time: dict[tuple[Agent, str], float] = {}
     cost: dict[tuple[Agent, str], float] = {}
     load: dict[tuple[str, str], float] = {}
@@ -66,7 +79,7 @@ def build_instance(cell: Cell, job: str, state: JobQualityState | None = None) -
                 cost[a, name] = t.cost(a)
         for m in cell.metrics:
             load[m.name, name] = t.load(m.name)
-        edges += [(p, name) for p in t.after if p in names]
+        edges += [(p, name) for p in preds[name]]
     st = state or JobQualityState()
     return Instance(job=job, tasks=j.tasks, time=time, cost=cost, load=load,
                     edges=tuple(edges), metrics=cell.metrics,

@@ -82,11 +82,7 @@ def improve(inst: Instance, sol: Solution, budget_s: float, seed: int = 0,
     is only a cap (a slow machine that hits it gets a different, still valid, start).
     """
     ev = _Evaluator(inst)
-    preds: dict[str, list[str]] = {i: [] for i in inst.tasks}
-    succs: dict[str, list[str]] = {i: [] for i in inst.tasks}
-    for i, j in inst.edges:
-        preds[j].append(i)
-        succs[i].append(j)
+    preds, succs = inst.predecessors(), inst.successors()
     rng = random.Random(seed)
     deadline = time.perf_counter() + budget_s
 

@@ -242,9 +242,7 @@ def simple_bound(inst: Instance) -> float:
     """
     fast = {i: min(inst.time[a, i] for a in inst.agents(i)) for i in inst.tasks}
     finish: dict[str, float] = {}
-    preds: dict[str, list[str]] = {i: [] for i in inst.tasks}
-    for i, j in inst.edges:
-        preds[j].append(i)
+    preds = inst.predecessors()
     for i in inst.order():
         finish[i] = fast[i] + max((finish[p] for p in preds[i]), default=0.0)
     c = max(max(finish.values(), default=0.0), sum(fast.values()) / 2)

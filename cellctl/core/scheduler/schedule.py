@@ -74,8 +74,7 @@ def from_lists(human: Iterable[Iterable[str]], robot: Iterable[Iterable[str]]) -
 
 def precedences(cell: Cell, job: str) -> dict[str, frozenset[str]]:
     """Each job task's predecessors inside the job (a job ignores the ones it lacks)."""
-    names = set(cell.jobs[job].tasks)
-    return {t: frozenset(p for p in cell.tasks[t].after if p in names) for t in names}
+    return {t: frozenset(p) for t, p in cell.predecessors(job).items()}
 
 
 def next_task(s: Schedule, agent: Agent, level: int) -> tuple[str | None, Schedule]:
