@@ -13,6 +13,7 @@ import random
 import time
 
 from cellctl.core.assignment.instance import Instance
+from cellctl.core.jobquality import human_load, least_cycle_time, metric_formula
 from cellctl.core.model import Agent
 
 Solution = dict[str, tuple[Agent, int]]  # task -> (agent, level)
@@ -38,17 +39,15 @@ class _Evaluator:
             d = hl if a is Agent.HUMAN else rl
             d[lv] = d.get(lv, 0.0) + inst.time[a, i]
         c = sum(max(hl.get(lv, 0.0), rl.get(lv, 0.0)) for lv in set(hl) | set(rl))
+        human = [i for i, (a, _) in sol.items() if a is Agent.HUMAN]
         for m in self.summed:
-            st = inst.metric_state(m.name)
-            v = st.k0 + sum(inst.load[m.name, i] for i, (a, _) in sol.items()
-                            if a is Agent.HUMAN)
-            if v > m.bound + 1e-9:
+            load = human_load(m.kind, ((0.0, inst.load[m.name, i]) for i in human))
+            if metric_formula(m.kind, inst.metric_state(m.name), load, c) > m.bound + 1e-9:
                 return _INF
         for m in self.average:
-            st = inst.metric_state(m.name)
-            num = st.t_e * st.k0 + sum(inst.time[Agent.HUMAN, i] * inst.load[m.name, i]
-                                       for i, (a, _) in sol.items() if a is Agent.HUMAN)
-            c = max(c, num / m.bound - st.t_m)
+            load = human_load(m.kind, ((inst.time[Agent.HUMAN, i], inst.load[m.name, i])
+                                       for i in human))
+            c = max(c, least_cycle_time(inst.metric_state(m.name), load, m.bound))
         return cost + c * self.inv_t
 
 
