@@ -49,12 +49,6 @@ def work_load(cell: Cell, metric: Metric, work: Iterable[HumanWork]) -> float:
                                     for w in work))
 
 
-def metric_value(metric: Metric, state: MetricState, cell: Cell, work: Iterable[HumanWork],
-                 c: float) -> float:
-    """K_m (summed) or K_m,av (average) after a job of cycle time c with the given human work."""
-    return metric_formula(metric.kind, state, work_load(cell, metric, work), c)
-
-
 def update_state(cell: Cell, state: JobQualityState, work: Iterable[HumanWork], c: float
                  ) -> JobQualityState:
     """updateJQ: fold one finished job (real c, real durations) into the shift state.
