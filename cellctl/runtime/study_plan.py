@@ -4,7 +4,7 @@
 whatever plan the machine's load allowed. The study must give the same numbers for the same
 seed on any machine, so it stops CBC after a fixed number of branch-and-bound nodes (one
 thread, no time-budgeted warm start): the plan is a function of the job and its job-quality
-state alone. The plan is post-processed and scored by the assignment layer's own `evaluate`.
+state alone. The plan is post-processed and scored by the planner's own score (core/score.py).
 """
 
 from __future__ import annotations
@@ -15,8 +15,9 @@ import mip
 
 from cellctl.core.assignment.formulation import build, load_solver
 from cellctl.core.assignment.instance import build_instance
-from cellctl.core.assignment.solve import _groups, evaluate
+from cellctl.core.assignment.solve import _groups
 from cellctl.core.model import Cell, JobQualityState, Plan
+from cellctl.core.score import evaluate
 
 MAX_NODES = 50
 MAX_SECONDS = 120.0  # only a guard against a hung solver; the node limit ends the search

@@ -118,3 +118,41 @@ def test_the_simulated_shift_uses_the_window(paper_cell, paper_j1, plan_of, scen
     assert run.result["shift"]["metrics"]["weight"] == pytest.approx(expected, abs=1e-5)
     (_, s1), (_, s2) = run.plans_state
     assert s2.get("weight").k0 == pytest.approx(1.5) and s2.get("weight").t_m == 90.0
+
+
+def test_a_resumed_shift_keeps_the_window(paper_cell, paper_j1, plan_of, scenario_of):
+    """The journal's records of a shift cut after J1's end: the resume point plans J2 from
+    the same state the chart had, the window's jobs included."""
+    from cellctl.runtime.clock import VirtualClock
+    from cellctl.runtime.record import to_record
+    from cellctl.runtime.resume import resume_point
+    from cellctl.runtime.scan import ScanRunner
+    from cellctl.runtime.simulate import scenario_planner
+    from cellctl.runtime.simworld import SimWorld
+    from cellctl.runtime.simwrist import sim_monitor
+    from statecharts.commands import PlanJob
+
+    cell = _windowed(paper_cell, 100.0)
+    j2 = plan_of(cell, "J2", [["T3"], ["T1", "T2"]], [["T4"], ["T5", "T6"]])
+    sc = scenario_of({"human": {"durations": {"T5": 15.0}}}, cell)
+    world = SimWorld(cell, sc)
+    runner = ScanRunner(cell, world, VirtualClock(),
+                        scenario_planner(sc, fixed_planner({"J1": paper_j1, "J2": j2})),
+                        sim_monitor(cell, world))
+    records: list[dict] = []
+    asked: list[JobQualityState] = []
+
+    def observe(cmd, level):
+        if isinstance(cmd, PlanJob):
+            asked.append(cmd.state)
+        rec = to_record(cmd, level)
+        if rec is not None:
+            records.append(rec)
+
+    runner.trail.observers.append(observe)
+    runner.run()
+    cut = next(i for i, r in enumerate(records) if r["kind"] == "plan_asked" and r["job"] == "J2")
+    point = resume_point(cell, records[:cut + 1])
+    assert point is not None and point.position == 1 and point.plan is None
+    assert point.state == asked[1]
+    assert point.state.recent["weight"] == ((pytest.approx(90.0), pytest.approx(135.0)),)
