@@ -53,14 +53,12 @@ SHOWN = re.compile(r"\{[^{}]*level[^{}]*[+-] 1\}|[\"']level[\"']\s*:[^,}]*[+-] 1
 
 
 def test_a_shown_level_is_numbered_only_by_the_rule():
-    """No level shown as `index + 1` outside cellctl/core/levels.py (communication.py's two
-    answer reasons are left to the delegate/reassign merge, named so they are not forgotten)."""
-    pending = {"cellctl/core/scheduler/communication.py"}
+    """No level shown as `index + 1` outside cellctl/core/levels.py."""
     found = []
     for pkg in ("cellctl", "statecharts", "drivers", "sim_bus"):
         for p in sorted((ROOT / pkg).rglob("*.py")):
             rel = str(p.relative_to(ROOT))
-            if rel == "cellctl/core/levels.py" or rel in pending:
+            if rel == "cellctl/core/levels.py":
                 continue
             for i, line in enumerate(p.read_text(encoding="utf-8").splitlines(), 1):
                 if SHOWN.search(line):

@@ -7,100 +7,95 @@ truth: K_m0, t_e, t_m in a JobQualityState.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+import math
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
-from cellctl.core.model import Cell, JobQualityState, Metric, MetricState
+from cellctl.core.model import Cell, JobQualityState, Metric, MetricKind, MetricState, Stretch
 
 
 @dataclass(frozen=True)
 class HumanWork:
-    """One task the human did (or is planned to do): its duration and its loads."""
+    """One task the human did (or is planned to do) and how long it took (or is to take)."""
 
     task: str
     duration: float
 
 
-def metric_value(metric: Metric, state: MetricState, cell: Cell, work: Iterable[HumanWork],
-                 c: float) -> float:
-    """K_m (summed) or K_m,av (average) after a job of cycle time c with the given human work."""
-    work = list(work)
-    if metric.kind == "summed":
-        return state.k0 + sum(cell.tasks[w.task].load(metric.name) for w in work)
-    num = state.t_e * state.k0 + sum(
-        w.duration * cell.tasks[w.task].load(metric.name) for w in work
-    )
+def human_load(kind: MetricKind, work: Iterable[tuple[float, float]]) -> float:
+    """A metric's load from the human's tasks, given as (t_Hi, k_im) pairs: sum k (summed),
+    sum t*k (average)."""
+    if kind == "summed":
+        return sum(k for _, k in work)
+    return sum(t * k for t, k in work)
+
+
+def metric_formula(kind: MetricKind, state: MetricState, load: float, c: float) -> float:
+    """K_m = K_m0 + load (summed), K_m,av = (t_e K_m0 + load) / (t_m + c) (average)."""
+    if kind == "summed":
+        return state.k0 + load
     den = state.t_m + c
-    return num / den if den > 0 else 0.0
+    return (state.t_e * state.k0 + load) / den if den > 0 else 0.0
 
 
-def metric_values(cell: Cell, state: JobQualityState, work: Iterable[HumanWork], c: float
-                  ) -> dict[str, float]:
-    work = list(work)
-    return {m.name: metric_value(m, state.get(m.name), cell, work, c) for m in cell.metrics}
+def least_cycle_time(state: MetricState, load: float, bound: float) -> float:
+    """The c at which an average metric meets its bound: the paper's pause fills up to it."""
+    return (state.t_e * state.k0 + load) / bound - state.t_m
 
 
-@dataclass(frozen=True)
-class JobRecord:
-    """What one finished job contributed to each metric, for windowed metrics."""
-
-    c: float
-    load: Mapping[str, float]  # summed: sum k ; average: sum t*k
+def work_load(cell: Cell, metric: Metric, work: Iterable[HumanWork]) -> float:
+    """`human_load` of the work the human really did (real durations)."""
+    return human_load(metric.kind, ((w.duration, cell.tasks[w.task].load(metric.name))
+                                    for w in work))
 
 
 def update_state(cell: Cell, state: JobQualityState, work: Iterable[HumanWork], c: float
                  ) -> JobQualityState:
-    """updateJQ for a whole-shift window: fold one finished job (real c, real durations) in.
+    """updateJQ: fold one finished job (real c, real durations) into the shift state.
 
-    Average metrics: K0' = K_av over (t_m + c), t_e' = t_m' = t_m + c. Summed: K0' = K0 + sum k.
+    Whole shift (no window): average K0' = K_av over (t_m + c), t_e' = t_m' = t_m + c; summed
+    K0' = K0 + sum k. With a window: each metric over the last `window_s` seconds of jobs
+    (`over_window`), the state's own K0 over t_m standing for the time before the first job.
     """
     work = list(work)
-    out = {}
+    out: dict[str, MetricState] = {}
+    recent: dict[str, tuple[Stretch, ...]] = {}
     for m in cell.metrics:
         s = state.get(m.name)
-        value = metric_value(m, s, cell, work, c)
-        if m.kind == "summed":
-            out[m.name] = MetricState(k0=value, t_e=s.t_e + c, t_m=s.t_m + c)
-        else:
-            out[m.name] = MetricState(k0=value, t_e=s.t_m + c, t_m=s.t_m + c)
-    return JobQualityState(metrics=out)
+        load = work_load(cell, m, work)
+        if m.window_s is not None:
+            before = state.recent.get(m.name)
+            if before is None:  # the first job folded: what the state held came before it
+                before = ((s.t_m, s.t_e * s.k0 if m.kind == "average" else s.k0),) \
+                    if s.t_m > 0 or s.k0 else ()
+            out[m.name], recent[m.name] = over_window(m, before + ((c, load),))
+            continue
+        value = metric_formula(m.kind, s, load, c)
+        t_e = s.t_e + c if m.kind == "summed" else s.t_m + c
+        out[m.name] = MetricState(k0=value, t_e=t_e, t_m=s.t_m + c)
+    return JobQualityState(metrics=out, recent=recent)
 
 
-def windowed_state(cell: Cell, history: Iterable[JobRecord]) -> JobQualityState:
-    """The state from a shift's job history, each metric over its window (whole shift if None).
+def over_window(metric: Metric, jobs: Sequence[Stretch]) -> tuple[MetricState, tuple[Stretch, ...]]:
+    """A metric over its window from its jobs' (c, load), oldest first; and the jobs kept.
 
-    A window keeps the most recent jobs whose cycle times fit in it; the job that straddles the
-    window's start counts in proportion to the part of it inside the window.
+    The window holds the most recent jobs whose cycle times fit in it; the job that straddles
+    its start counts in proportion to the part of it inside (its load spread evenly over its
+    c). Summed: K0 = the loads inside; average: K0 = those loads over the time inside. Jobs
+    wholly before the window are dropped: the window only slides forward.
     """
-    history = list(history)
-    out = {}
-    for m in cell.metrics:
-        span = 0.0
-        total = 0.0
-        for rec in reversed(history):
-            share = 1.0
-            if m.window_s is not None and span + rec.c > m.window_s:
-                share = max(0.0, (m.window_s - span) / rec.c) if rec.c > 0 else 0.0
-            total += share * rec.load.get(m.name, 0.0)
-            span += share * rec.c
-            if share < 1.0:
-                break
-        if m.kind == "summed":
-            out[m.name] = MetricState(k0=total, t_e=span, t_m=span)
-        else:
-            out[m.name] = MetricState(k0=total / span if span > 0 else 0.0, t_e=span, t_m=span)
-    return JobQualityState(metrics=out)
-
-
-def job_record(cell: Cell, work: Iterable[HumanWork], c: float) -> JobRecord:
-    work = list(work)
-    load = {}
-    for m in cell.metrics:
-        if m.kind == "summed":
-            load[m.name] = sum(cell.tasks[w.task].load(m.name) for w in work)
-        else:
-            load[m.name] = sum(w.duration * cell.tasks[w.task].load(m.name) for w in work)
-    return JobRecord(c=c, load=load)
+    window = metric.window_s if metric.window_s is not None else math.inf
+    span = total = 0.0
+    kept = 0
+    for c, load in reversed(jobs):
+        share = 1.0 if span + c <= window else max(0.0, (window - span) / c)
+        total += share * load
+        span += share * c
+        kept += 1
+        if share < 1.0:
+            break
+    k0 = total if metric.kind == "summed" else (total / span if span > 0 else 0.0)
+    return MetricState(k0=k0, t_e=span, t_m=span), tuple(jobs[len(jobs) - kept:])
 
 
 def initial_state(k0: Mapping[str, float] | None = None, elapsed: float = 0.0,

@@ -145,6 +145,13 @@ class Cell:
         j = self.jobs[job] if isinstance(job, str) else job
         return [self.tasks[t] for t in j.tasks]
 
+    def predecessors(self, job: str | Job) -> dict[str, tuple[str, ...]]:
+        """Each job task's predecessors inside the job (a job ignores the ones it lacks),
+        in job order: the one place a job's precedences are read from its tasks' `after`."""
+        j = self.jobs[job] if isinstance(job, str) else job
+        names = set(j.tasks)
+        return {t: tuple(p for p in self.tasks[t].after if p in names) for t in j.tasks}
+
     def task_by_number(self, number: int) -> Task | None:
         for t in self.tasks.values():
             if t.number == number:
@@ -158,14 +165,6 @@ class Cell:
         raise KeyError(name)
 
 
-def job_edges(cell: Cell, job: str | Job) -> list[tuple[str, str]]:
-    """Precedence edges i -> j among the job's tasks (predecessors outside the job ignored)."""
-    names = set((cell.jobs[job] if isinstance(job, str) else job).tasks)
-    return [
-        (p, t.name) for t in cell.job_tasks(job) for p in t.after if p in names
-    ]
-
-
 @dataclass(frozen=True)
 class MetricState:
     """The job-quality state of one metric carried from job to job: K_m0, t_e, t_m."""
@@ -175,11 +174,19 @@ class MetricState:
     t_m: float = 0.0
 
 
+Stretch = tuple[float, float]  # one finished job in a metric's window: (its c, its load)
+
+
 @dataclass(frozen=True)
 class JobQualityState:
-    """The shift's job-quality state that the next job's plan starts from."""
+    """The shift's job-quality state that the next job's plan starts from.
+
+    `recent` keeps, for each metric with a window, the jobs that still reach into it (oldest
+    first), so the next updateJQ can slide the window; whole-shift metrics need none.
+    """
 
     metrics: Mapping[str, MetricState] = field(default_factory=dict)
+    recent: Mapping[str, tuple[Stretch, ...]] = field(default_factory=dict)
 
     def get(self, name: str) -> MetricState:
         return self.metrics.get(name, MetricState())

@@ -19,7 +19,6 @@ from cellctl.core.model import Agent, Cell
 
 HUMAN_MESSAGES = ("delegate", "reassign")
 ROBOT_MESSAGES = ("fail", "protective_stop", "safeguard_stop", "emergency_stop")
-STOPS = ("protective_stop", "safeguard_stop", "emergency_stop")
 
 TriggerKind = Literal["after_done", "on_start", "at"]
 GivenLevels = tuple[tuple[str, ...], ...]
@@ -249,8 +248,9 @@ def _check_plan(ck: Checker, cell: Cell, job: str, sides: Mapping[Agent, GivenLe
     missing = [t for t in names if t not in level]
     if missing:
         ck.bad(where, f"does not place {', '.join(missing)}")
+    preds = cell.predecessors(job)
     for t, li in level.items():
-        for p in cell.tasks[t].after:
+        for p in preds[t]:
             if p in level and level[p] >= li:
                 ck.bad(where, f"{t} (level {level_number(li)}) must be in a later level than its "
                        f"predecessor {p} (level {level_number(level[p])})")
