@@ -15,7 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 from cellctl.core.model import Agent, SchedulerConfig
-from cellctl.core.scheduler.ahead import fill_wait, go_ahead
+from cellctl.core.scheduler.ahead import fill_wait, go_ahead, next_later
 from cellctl.core.scheduler.communication import communicate
 from cellctl.core.scheduler.execution import (
     AbortRobot,
@@ -31,6 +31,7 @@ from cellctl.core.scheduler.execution import (
     Rescheduled,
     WentAhead,
 )
+from cellctl.core.scheduler.policy_guard import failure_would_wait
 from cellctl.core.scheduler.pulled import pull, started, unpull, waits_for_moves
 from cellctl.core.scheduler.reschedule import candidates, reschedule, residual_time, window
 from cellctl.core.scheduler.schedule import next_task, peek
@@ -126,7 +127,7 @@ def step(ex: Execution, ctx: Context, inp: ScanInputs, *, reschedule_on: bool = 
         if not inp.hold:
             ahead = mode in AHEAD
             both = lookahead and ahead  # no barrier left: no window needed
-            if lookahead:
+            if lookahead and not _lookahead_risky(ex, ctx, inp, robot_ready):
                 ex = _went(ex, go_ahead(ex, ctx, Agent.HUMAN, None if both else
                                         robot_left(ex, ctx, inp, robot_ready)),
                            Agent.HUMAN, "lookahead", actions)
@@ -147,11 +148,20 @@ def step(ex: Execution, ctx: Context, inp: ScanInputs, *, reschedule_on: bool = 
             break
         if not robot_ready:
             break  # T_home (pushed by an abort or a delegate) is the robot's last work here
-        ex = replace(ex, level=ex.level + 1, pulled=(), origin=())
+        ex = replace(ex, level=ex.level + 1, pulled=(), origin=(), ahead_from=())
         actions.append(JobDone() if ex.done else LevelStarted(ex.level))
         if inp.pause_at_boundary:
             break
     return ex, actions
+
+
+def _lookahead_risky(ex: Execution, ctx: Context, inp: ScanInputs, robot_ready: bool) -> bool:
+    """The human's next later task could make a failed robot task wait (policy_guard.py)."""
+    nxt = next_later(ex.schedule, Agent.HUMAN, ex.level)
+    if nxt is None or ex.human is not None:
+        return False
+    rem = inp.robot_remaining if (ex.robot is not None or not robot_ready) else 0.0
+    return failure_would_wait(ex, ctx, nxt[1], nxt[0], rem)
 
 
 def _went(ex: Execution, new: Execution, agent: Agent, why: str, actions: list[Action]
@@ -161,6 +171,10 @@ def _went(ex: Execution, new: Execution, agent: Agent, why: str, actions: list[A
         before = set(ex.schedule.level(agent, ex.level))
         moved = tuple(t for t in new.schedule.level(agent, ex.level) if t not in before)
         actions.append(WentAhead(agent, moved, ex.level, why))
+        if agent is Agent.ROBOT:
+            came = tuple((t, found[1]) for t in moved
+                         if (found := ex.schedule.find(t)) is not None)
+            new = replace(new, ahead_from=ex.ahead_from + came)
     return new
 
 

@@ -76,6 +76,8 @@ class Execution:
     # they came from as they were before (so the next scan can undo them and decide again).
     pulled: tuple[str, ...] = ()
     origin: tuple[tuple[int, tuple[str, ...]], ...] = ()
+    # robot tasks brought into this level by going ahead, and the level each came from
+    ahead_from: tuple[tuple[str, int], ...] = ()
 
     def in_hand(self, agent: Agent) -> str | None:
         return self.human if agent is Agent.HUMAN else self.robot
