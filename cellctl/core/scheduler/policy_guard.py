@@ -10,11 +10,11 @@ does the same work in a different order), so the risk is a robot successor only.
 
 The guard: the human goes ahead with task G, of their level L_G, only if no robot task that
 may start while the human works on G (the task in hand, then the robot's order at nominal
-times, as long as it starts before G's nominal time is over) is one that plain execution
+times, as long as it starts before G's nominal time is over; a robot whose end is not known,
+past its nominal time or stopped, may end at once) is one that plain execution
 would have the human wait for at the barrier — a task of a level before L_G, counting a task
 the robot took ahead at the level it came from — that the human could be handed and that a
-task the robot still has to do waits for. A robot whose end is not known (past its nominal
-time or stopped) counts its task in hand only. The walk stops at the first robot task that
+task the robot still has to do waits for. The walk stops at the first robot task that
 waits for the human: then the human's work is what the robot needs, and holding them back
 would only stall both.
 """
@@ -33,7 +33,9 @@ def robot_starts(ex: Execution, ctx: Context, robot_remaining: float, horizon: f
     up to the first one that waits for a task of the human's: (task, its plan level)."""
     came = dict(ex.ahead_from)
     out = [(ex.robot, came.get(ex.robot, ex.level))] if ex.robot is not None else []
-    t = robot_remaining  # 0 when idle; the homing motion counts too
+    # 0 when idle; the homing motion counts too; an unknown end (past nominal, stopped) can
+    # come at any moment
+    t = robot_remaining if math.isfinite(robot_remaining) else 0.0
     done = set(ex.finished) | {r for r, _ in out}
     for li in range(ex.level, ex.schedule.n_levels):
         for task in ex.schedule.level(Agent.ROBOT, li):
