@@ -222,11 +222,13 @@ def _scheduler(ck: Checker, raw: Any) -> SchedulerConfig:
     """`[scheduler]`: the rescheduling policy and the human's look-ahead (DESIGN §3.4)."""
     t = ck.table(raw, "scheduler")
     ck.keys(t, _SCHEDULER_KEYS, "scheduler")
-    policy = ck.string(t, "reschedule", "scheduler", "paper", RESCHEDULE_POLICIES) or "paper"
-    look = t.get("lookahead", False)
+    default = SchedulerConfig()
+    policy = (ck.string(t, "reschedule", "scheduler", default.reschedule, RESCHEDULE_POLICIES)
+              or default.reschedule)
+    look = t.get("lookahead", default.lookahead)
     if not isinstance(look, bool):
         ck.bad("scheduler.lookahead", f"must be true or false, got {_show(look)}")
-        look = False
+        look = default.lookahead
     return SchedulerConfig(reschedule=policy, lookahead=look)
 
 

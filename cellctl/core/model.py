@@ -116,8 +116,8 @@ class SchedulerConfig:
     too when the robot still works in the level.
     """
 
-    reschedule: str = "paper"
-    lookahead: bool = False
+    reschedule: str = "fill"  # the default by `cellctl study` (DESIGN §9); "paper": Alg. 2
+    lookahead: bool = True
 
 
 @dataclass(frozen=True)

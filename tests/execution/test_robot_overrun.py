@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import math
 import tomllib
+from dataclasses import replace
 
 import pytest
 
 from cellctl.core.cellfile import parse_cell
-from cellctl.core.model import Agent
+from cellctl.core.model import Agent, SchedulerConfig
 from cellctl.core.scheduler.dynamic import ScanInputs, step
 from cellctl.core.scheduler.execution import Execution, Rescheduled, context
 from cellctl.core.scheduler.reschedule import robot_remaining
@@ -162,7 +163,7 @@ def test_early_picks_are_reconsidered_when_the_window_grows(plan_of, scenario_of
     estimate is 32 - e and the window 27: A + C + D (24 s) fills it better, and B has not
     started, so it goes back. Robot: R0 0-5, A 5-17, C 17-26, D 26-29; level 2 from 32:
     H2 32-37, B 32-42, E 42-46 (46 s; locked-in picks gave 48 s, no rescheduling 70 s)."""
-    cell = parse_cell(KCELL)
+    cell = replace(parse_cell(KCELL), scheduler=SchedulerConfig("paper", False))  # Alg. 2
     plan = plan_of(cell, "J", [["H1"], ["H2"], []], [["R0"], ["A", "B", "C", "E"], ["D"]])
     sc = scenario_of({"human": {"durations": {"H1": 32.0}}}, cell)
     run = simulate(cell, sc, planner=fixed_planner({"J": plan}))

@@ -7,11 +7,12 @@ import copy
 import pytest
 from exec_cases import sibling
 
-from cellctl.core.cellfile import parse_cell
+from cellctl.core.cellfile import load_cell, parse_cell
 from cellctl.core.errors import CellFileError
 from cellctl.core.model import SchedulerConfig
 
 SMALL_CELL = sibling("conftest").SMALL_CELL
+EXAMPLES = sibling("conftest").EXAMPLES
 
 
 def _with(section: object) -> dict:
@@ -20,8 +21,10 @@ def _with(section: object) -> dict:
     return data
 
 
-def test_default_is_the_papers_reschedule_without_lookahead():
-    assert parse_cell(copy.deepcopy(SMALL_CELL)).scheduler == SchedulerConfig("paper", False)
+def test_default_is_the_studys_fill_with_lookahead():
+    """The study's choice (DESIGN §9); the paper's cell file pins the paper's Alg. 2."""
+    assert parse_cell(copy.deepcopy(SMALL_CELL)).scheduler == SchedulerConfig("fill", True)
+    assert load_cell(EXAMPLES / "paper_cell.toml").scheduler == SchedulerConfig("paper", False)
 
 
 @pytest.mark.parametrize("policy", ["paper", "off", "scaled", "ahead", "fill"])

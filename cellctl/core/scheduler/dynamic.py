@@ -50,7 +50,7 @@ class ScanInputs:
     human_pace: float = 1.0  # real / nominal time of the human's tasks finished in the job
 
 
-PAPER = SchedulerConfig()
+PAPER = SchedulerConfig("paper", False)  # Alg. 2 as printed (the default is the study's)
 WINDOWED = ("paper", "scaled")  # the policies that run Alg. 2's window and fill
 AHEAD = ("ahead", "fill")  # the policies that take the robot ahead in its order
 PACE_LIMITS = (0.5, 3.0)  # "scaled": a pace outside these is a mistake, not a speed
