@@ -1,0 +1,119 @@
+"""The look-ahead guard (policy_guard.py): a robot failure must not find the human gone ahead.
+
+The cell is made for it. Plan: human [H1] then [G]; robot [R0, A] then [B]. H1 10 s (human
+only), R0 15 s and B 10 s (robot only), A 10 s either agent, G 20 s (human only); B comes
+after A. Nominal: level 1 ends at 25 s (robot), level 2 G 25-45, B 25-35: c = 45 s.
+
+The robot fails A 2 s in (at 17 s) and homes (5 s); A goes to the human.
+- plain: the human waits at the barrier from 10 s, takes A at 17 (17-27); level 2 from
+  27: G 27-47, B 27-37 → 47 s.
+- going ahead at 10 s (both barriers gone): G 10-30, A 30-40, B waits for A: 40-50 → 50 s,
+  longer than plain (the study's random/robot family showed this, up to +10 %).
+- with the guard: at 10 s A is still to start within G's 20 s and B waits for it, so the human
+  waits: A 17-27; the robot, homed at 22, takes B ahead (waits for A): 27-37; the human goes
+  ahead only then: G 27-47 → 47 s, as plain.
+Without B's precedence on A the guard lets the human go ahead: G 10-30, A 30-40, the robot
+(homed at 22) does B 22-32 → 40 s, against plain's 47.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import replace
+from typing import Any
+
+import pytest
+
+from cellctl.core.cellfile import parse_cell
+from cellctl.core.model import Cell, SchedulerConfig
+from cellctl.core.scheduler.execution import Execution, context
+from cellctl.core.scheduler.policy_guard import failure_would_wait
+from cellctl.core.scheduler.schedule import from_lists
+from cellctl.runtime.simulate import fixed_planner, simulate
+
+GUARD_CELL: dict[str, Any] = {
+    "cell": {"name": "guard", "scan_period_ms": 10},
+    "tasks": {
+        "H1": {"robot": {"able": False}, "human": {"time": 10, "cost": 0.4}},
+        "R0": {"robot": {"time": 15, "cost": 0.1}, "human": {"able": False}},
+        "A": {"robot": {"time": 10, "cost": 0.1}, "human": {"time": 10, "cost": 0.4}},
+        "G": {"robot": {"able": False}, "human": {"time": 20, "cost": 0.4}},
+        "B": {"robot": {"time": 10, "cost": 0.1}, "human": {"able": False}, "after": ["A"]},
+    },
+    "jobs": {"J": {"tasks": ["H1", "R0", "A", "G", "B"]}},
+    "shift": {"jobs": ["J"]},
+}
+HUMAN = [["H1"], ["G"]]
+ROBOT = [["R0", "A"], ["B"]]
+FAIL_A = {"events": [{"job": "J", "when": {"on_start": "A"}, "delay": 2.0,
+                      "source": "robot", "message": "fail", "task": "A"}]}
+DEFAULT = SchedulerConfig("fill", True)
+
+
+def _cell(b_after_a: bool = True) -> Cell:
+    data = copy.deepcopy(GUARD_CELL)
+    if not b_after_a:
+        del data["tasks"]["B"]["after"]
+    return parse_cell(data)
+
+
+def _job(cell: Cell, plan_of, scenario, policy: SchedulerConfig | None) -> dict[str, Any]:
+    c = cell if policy is None else replace(cell, scheduler=policy)
+    run = simulate(c, scenario, planner=fixed_planner({"J": plan_of(cell, "J", HUMAN, ROBOT)}),
+                   reschedule=policy is not None)
+    assert run.ok, run.result["shift"].get("fault")
+    (job,) = run.result["jobs"]
+    return job
+
+
+def _span(job: dict[str, Any], task: str, agent: str) -> tuple[float, float]:
+    (e,) = [e for e in job["timeline"] if e["task"] == task and e["agent"] == agent
+            and e["outcome"] == "done"]
+    return e["start"], e["end"]
+
+
+def test_the_default_is_the_guarded_policy():
+    assert parse_cell(copy.deepcopy(GUARD_CELL)).scheduler == DEFAULT
+
+
+def test_a_failure_the_robot_waits_on_keeps_the_human_behind_the_barrier(plan_of, scenario_of):
+    cell = _cell()
+    sc = scenario_of(FAIL_A, cell)
+    plain = _job(cell, plan_of, sc, None)
+    assert plain["makespan"] == pytest.approx(47.0, abs=0.05)
+    job = _job(cell, plan_of, sc, DEFAULT)
+    assert _span(job, "A", "human") == (pytest.approx(17.0, abs=0.05),
+                                        pytest.approx(27.0, abs=0.05))
+    assert _span(job, "G", "human")[0] == pytest.approx(27.0, abs=0.05)
+    assert _span(job, "B", "robot") == (pytest.approx(27.0, abs=0.05),
+                                        pytest.approx(37.0, abs=0.05))
+    assert job["makespan"] == pytest.approx(47.0, abs=0.05)
+
+
+def test_without_a_robot_successor_the_human_still_goes_ahead(plan_of, scenario_of):
+    cell = _cell(b_after_a=False)
+    sc = scenario_of(FAIL_A, cell)
+    assert _job(cell, plan_of, sc, None)["makespan"] == pytest.approx(47.0, abs=0.05)
+    job = _job(cell, plan_of, sc, DEFAULT)
+    assert _span(job, "G", "human") == (pytest.approx(10.0, abs=0.05),
+                                        pytest.approx(30.0, abs=0.05))
+    assert _span(job, "A", "human") == (pytest.approx(30.0, abs=0.05),
+                                        pytest.approx(40.0, abs=0.05))
+    assert job["makespan"] == pytest.approx(40.0, abs=0.05)
+
+
+def test_the_guard_reads_only_what_the_plain_barrier_would_wait_for():
+    """At 10 s (H1 done, R0 with 5 s left): A starts within G's 20 s and B waits for it.
+    Once the robot has started B (taken ahead from level 2), nothing the human would have
+    waited for behind the barrier is left: no guard. A robot past its nominal time may end at
+    once: A counts even with the robot's end unknown."""
+    cell = _cell()
+    ctx = context(cell, "J")
+    ex = Execution(schedule=from_lists([[], ["G"]], [["A"], ["B"]]), robot="R0",
+                   finished=frozenset({"H1"}))
+    assert failure_would_wait(ex, ctx, "G", 1, 5.0)
+    assert failure_would_wait(ex, ctx, "G", 1, float("inf"))
+    assert not failure_would_wait(ex, ctx, "G", 1, 25.0)  # A would start after G's 20 s
+    later = Execution(schedule=from_lists([[], ["G"]], [[], []]), level=0, robot="B",
+                      finished=frozenset({"H1", "R0", "A"}), ahead_from=(("B", 1),))
+    assert not failure_would_wait(later, ctx, "G", 1, 10.0)
