@@ -16,6 +16,13 @@ that drifts across the task (tiring, warming up), 10 % dropped frames, and execu
 amplification of early progress errors (elapsed / progress) shows; `_early` / `_late` split
 the errors at 30 % progress.
 
+`known_duration` is no estimator but the floor under every one that works from the task's
+progress: (1 - progress) times the execution's real duration, the error left by progress
+errors and the pace changing inside the task. On the hard family it is ~0.05 of nominal; an
+estimator reaches 0.08 there only if it knows the duration to ~10 % (sd) — the executions
+spread 0.8-1.4x nominal, and the in-task rate (elapsed / progress) is no closer than nominal
+until ~60 % progress (hands resting, the pace drifting), when little time is left to gain.
+
 `weighted` is the confidence-weighted switch of remaining.py (`[monitoring] remaining =
 "weighted"`); `paced` is the same with the prior scaled by the operator's pace on the earlier
 executions of the family (the geometric mean of real / nominal), as a controller that learns
@@ -78,7 +85,7 @@ def accuracy(n_exec: int = 40, seed: int = 0, perturbation: Perturbation | None 
              ) -> dict[str, float]:
     """Mean absolute progress and remaining-time errors over a seeded family of executions."""
     rng = np.random.default_rng(seed)
-    estimators = ("nominal", "rate", "blend", "weighted", "paced")
+    estimators = ("nominal", "rate", "blend", "weighted", "paced", "known")
     keys = ("plain", "robust", "monitor") + tuple(
         f"{e}{part}" for e in estimators for part in ("", "_early", "_late"))
     errs: dict[str, list[float]] = {k: [] for k in keys}
@@ -108,9 +115,10 @@ def accuracy(n_exec: int = 40, seed: int = 0, perturbation: Perturbation | None 
         paced = np.array([remaining_weighted(x, t, nominal, pace)
                           for x, t in zip(p, ex.times, strict=True)])
         paces.append(ex.duration / nominal)
+        known = (1.0 - p) * ex.duration  # not an estimator: the task's real duration known
         early = ex.progress < EARLY
         for name, r in (("nominal", nom), ("rate", rate), ("blend", blend),
-                        ("weighted", weighted), ("paced", paced)):
+                        ("weighted", weighted), ("paced", paced), ("known", known)):
             e = np.abs(r - true_left) / nominal
             errs[name].append(float(e.mean()))
             errs[f"{name}_early"].append(float(e[early].mean()))
@@ -143,6 +151,8 @@ def run(quick: bool = False) -> dict[str, float | int]:
         "remaining_mae_blend_hard": work["blend"],
         "remaining_mae_weighted_hard": work["weighted"],
         "remaining_mae_paced_hard": work["paced"],
+        "remaining_mae_known_duration": acc["known"],
+        "remaining_mae_known_duration_hard": work["known"],
         "remaining_mae_nominal_hard_early": work["nominal_early"],
         "remaining_mae_rate_hard_early": work["rate_early"],
         "remaining_mae_nominal_hard_late": work["nominal_late"],

@@ -20,3 +20,7 @@ def test_bench_part_reports_the_design_keys() -> None:
             key = f"remaining_mae_{est}_hard{part}"
             assert isinstance(out[key], float) and out[key] > 0, key
     assert 0 < out["progress_mae_assembly"] < out["progress_mae_plain"]
+    # the floor: the real duration known leaves only progress errors and in-task pace changes
+    for fam in ("", "_hard"):
+        floor = out[f"remaining_mae_known_duration{fam}"]
+        assert 0 < floor < out[f"remaining_mae_nominal{fam}"]
