@@ -51,7 +51,7 @@ def _names(value: str, what: str) -> list[str]:
 @click.option("--family", "family", default=",".join(FAMILIES), show_default=True,
               help=f"Families of variation, comma-separated ({', '.join(FAMILIES)}).")
 @click.option("--policies", default=",".join(DEFAULT_POLICIES), show_default=True,
-              help="Policies, comma-separated: off|paper|scaled|ahead, each optionally "
+              help="Policies, comma-separated: off|paper|scaled|ahead|fill, each optionally "
                    "+lookahead.")
 @click.option("--cells", default=",".join(KINDS), show_default=True,
               help="cell: the given cell's shift; random: a seeded random cell per shift.")
