@@ -108,6 +108,8 @@ def ideals(job: Job, deadline: float, limit: int = MAX_IDEALS,
     their level choices (the backward step's work) are over `max_choices`, or at `deadline`."""
     if len(job.tasks) > 62:  # masks are numpy int64 in the backward step
         return None
+    if 3 ** width(job) > max_choices:  # known at once, not after ~0.2 s of enumeration
+        return None
     succ = [[j for j, p in enumerate(job.pred) if p >> k & 1] for k in range(len(job.tasks))]
     avail = {0: job.available(0)}
     work = 1 << avail[0].bit_count()
@@ -133,6 +135,40 @@ def ideals(job: Job, deadline: float, limit: int = MAX_IDEALS,
                 stack.append(e)
     order = sorted(avail, key=lambda d: (d.bit_count(), d))
     return order, avail
+
+
+def width(job: Job) -> int:
+    """The largest antichain (Dilworth: tasks minus a largest matching of the comparability
+    graph). An antichain A of w tasks alone gives 3^w level choices: for every D of its subsets,
+    the ideal of A's ancestors plus D has the rest of A available."""
+    n = len(job.tasks)
+    below = [0] * n  # per task, the mask of its descendants
+    succ = [[j for j, p in enumerate(job.pred) if p >> k & 1] for k in range(n)]
+    done = [False] * n
+
+    def desc(k: int) -> int:
+        if not done[k]:
+            m = 0
+            for j in succ[k]:
+                m |= (1 << j) | desc(j)
+            below[k], done[k] = m, True
+        return below[k]
+
+    for k in range(n):
+        desc(k)
+    match = [-1] * n
+
+    def augment(u: int, seen: list[bool]) -> bool:
+        for v in bits(below[u]):
+            j = v.bit_length() - 1
+            if not seen[j]:
+                seen[j] = True
+                if match[j] < 0 or augment(match[j], seen):
+                    match[j] = u
+                    return True
+        return False
+
+    return n - sum(augment(u, [False] * n) for u in range(n))
 
 
 class Choices:

@@ -9,7 +9,8 @@ needs added at the end of the job; the objective and the metrics are recomputed 
 The order within the deadline (strong formulation): the exact search over the job's ideals
 (exact.py) with up to EXACT_SHARE of the time, which answers alone when it proves the optimum
 (chain-like jobs, the paper's); else the MILP from a local-search start, its gap taken against
-the best of CBC's bound, simple_bound and the exact search's bound; a proven MILP optimum is
+the best of CBC's bound, simple_bound, the exact search's bound and the agents' loads bound
+(loads.py, also a cut in the MILP); a proven MILP optimum is
 then made canonical (canonical.py); on big jobs a plan the MILP has not proven is improved by
 re-planning windows of its levels exactly (window.py). The plan's "solver" stays the
 configured MILP solver.
@@ -31,8 +32,10 @@ from cellctl.core.assignment.formulation import (
     level_ranges,
     load_solver,
     max_levels,
+    objective_expr,
 )
 from cellctl.core.assignment.instance import Instance, build_instance
+from cellctl.core.assignment.loads import load_bound
 from cellctl.core.assignment.reason import infeasibility_reason
 from cellctl.core.assignment.start import start_plan
 from cellctl.core.assignment.window import improve_by_windows
@@ -57,6 +60,8 @@ WINDOWS_MIN_TASKS = 25  # from here on the windows (window.py) get a share of th
 WINDOWS_SHARE = 0.35  # measured on the 40-task family: gaps 1.4-3.3 % -> 0.6-2.0 %
 _MILP_ROOT_S = 0.9  # CBC gets at least this when the windows run ...
 _MIN_WINDOWS_S = 0.2  # ... and they at least this
+LOADS_SHARE = 0.15  # of the time left after the start, at most, for loads.py's bound
+_CUT_SLACK = 1e-7  # relative: the bound cut sits this far below the bound (rounding)
 _BUILD_S_PER_VAR = 1.5e-4  # measured ~1e-4 s per level variable (python-mip), with margin
 
 
@@ -73,7 +78,8 @@ def solve_job(cell: Cell, job: str, state: JobQualityState | None = None, *,
 
 def solve_instance(inst: Instance, *, solver: str = "cbc", time_limit_s: float = 5.0,
                    formulation: str = "strong", warm_start: bool = True,
-                   canonical: bool = True, exact: bool = True, windows: bool = True) -> Plan:
+                   canonical: bool = True, exact: bool = True, windows: bool = True,
+                   loads: bool = True, bound_cut: bool = True) -> Plan:
     """Solve `inst` within `time_limit_s`, which covers the whole call after the solver is loaded.
 
     That is the starting plan (greedy, then local search), building the model, CBC and
@@ -83,7 +89,9 @@ def solve_instance(inst: Instance, *, solver: str = "cbc", time_limit_s: float =
     tie-break: canonical.py) unless `canonical` is False. With `exact` (and the strong
     formulation) the exact search (exact.py) runs first and answers when it proves the optimum.
     With `windows`, on big jobs the MILP leaves WINDOWS_SHARE of its time to re-planning
-    windows of its plan exactly (window.py) when it has not proven it optimal.
+    windows of its plan exactly (window.py) when it has not proven it optimal. With `loads`
+    (and the strong formulation) the agents' whole loads give a lower bound (loads.py), for
+    the gap and, with `bound_cut`, as the cut objective >= bound in the MILP.
     """
     load_solver(solver)
     t0 = time.perf_counter()
@@ -102,16 +110,21 @@ def solve_instance(inst: Instance, *, solver: str = "cbc", time_limit_s: float =
             lower = ex.lower_bound
         start = start_plan(inst, max_levels(inst),
                            budget_s=min(0.3, 0.15 * (deadline - time.perf_counter())))
+        if start is not None and loads:
+            lower = max(lower, load_bound(inst, _objective_of(inst, start), time.perf_counter()
+                                          + LOADS_SHARE * (deadline - time.perf_counter())))
         if start is not None and (deadline - time.perf_counter()
                                   < build_estimate_s(inst) + _MIN_SOLVE_S):
-            quick = _start_only(inst, start, solver, t0)
+            quick = _start_only(inst, start, solver, t0, lower)
             if quick is not None:
                 return quick
     f = build(inst, formulation, solver)
+    if lower > 0 and bound_cut:  # a valid inequality: CBC's root bound starts from it
+        f.model += objective_expr(inst, f) >= lower - _CUT_SLACK * max(1.0, abs(lower))
     if start is not None:
         f.model.start = [(v, 1.0 if k in start else 0.0) for k, v in f.x.items()]
         if deadline - time.perf_counter() < _MIN_SOLVE_S:
-            quick = _start_only(inst, start, solver, t0)
+            quick = _start_only(inst, start, solver, t0, lower)
             if quick is not None:
                 return quick
     remaining = max(_MIN_SOLVE_S, deadline - time.perf_counter() - _READBACK_S)
@@ -217,12 +230,12 @@ def build_estimate_s(inst: Instance) -> float:
 
 
 def _start_only(inst: Instance, start: set[tuple[Agent, str, int]], solver: str,
-                t0: float) -> Plan | None:
+                t0: float, lower: float = 0.0) -> Plan | None:
     """The starting plan as the answer when the deadline leaves no time for the MILP."""
     plan_levels, objective, metrics = evaluate(inst, _groups(inst, start))
     if not _within_bounds(metrics):
         return None
-    gap = _gap(objective, simple_bound(inst))
+    gap = _gap(objective, max(simple_bound(inst), lower))
     return Plan(job=inst.job, status="feasible", objective=objective,
                 cycle_time=sum(lv.cycle_time for lv in plan_levels), levels=plan_levels,
                 metrics=metrics, solver=solver, solve_time_s=time.perf_counter() - t0, gap=gap)

@@ -1,0 +1,129 @@
+"""A lower bound from the two agents' whole loads: c >= max(H, R) over whole tasks.
+
+Every level lasts as long as its longer agent, so c >= max(H, R), H and R the human's and the
+robot's total work, and an average metric's pause makes c at least its need. The LP relaxation
+sees this only for fractional splits of the tasks; over whole tasks (an exact two-agent
+knapsack, a dynamic programme over (H, R) with the least costs) the bound is higher. Measured on
+the bench's 40-task family: 26.22 / 25.92 / 27.38 / 27.95 against CBC's root bounds 26.15 /
+25.87 / 27.36 / 27.96, at ~10-40 ms a pass. An average metric is priced (Lagrange, as in
+ideals.Prices): c_eff >= (1 - mu) max(H, R) + mu need(W) for 0 <= mu <= 1, need linear in the
+human's loads, so the price goes into the human's costs; the best of a few prices is kept.
+Summed metrics are left out (a relaxation). Times are floored to a grid (a relaxation too), so
+the bound holds for any times.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from cellctl.core.assignment.instance import Instance
+from cellctl.core.model import Agent
+
+MU_STEPS = (0.1, 0.2, 0.3, 0.4, 0.5)  # an average metric's prices tried, one metric at a time
+# (measured best: 0 on random-40-0/1, 0.1 on random-40-2/3, 0.3 on random-20-4)
+MAX_CELLS = 500  # grid steps per agent, at most: a pass is cells^2 per task (~40 ms at 400)
+_EPS = 1e-9
+
+
+def load_bound(inst: Instance, upper: float | None, deadline: float) -> float:
+    """The best bound over the prices tried (0.0 when the deadline comes first, or no tasks).
+
+    `upper`, a valid plan's objective, only limits the work: no plan whose loads alone cost
+    more than it can be the optimum, so those loads are not tabulated (the bound is then
+    capped at about `upper`, which is still a lower bound on the optimum when it is below it).
+    """
+    if not inst.tasks:
+        return 0.0
+    average = [m for m in inst.metrics if m.kind == "average"]
+    best = 0.0
+    got = _priced_pass(inst, None, 0.0, upper, deadline)
+    if got is None:
+        return 0.0
+    best = got
+    for met in average:
+        if met.bound <= 0:
+            continue
+        for mu in MU_STEPS:  # the bound is concave in mu: up while it rises
+            got = _priced_pass(inst, met, mu, upper, deadline)
+            if got is None:
+                return best
+            if got <= best:
+                break
+            best = got
+    return best
+
+
+def _priced_pass(inst: Instance, met, mu: float, upper: float | None,
+                 deadline: float) -> float | None:
+    """min over whole-task assignments of costs + mu need / T + (1 - mu) max(H, R) / T."""
+    t_amax = inst.t_amax
+    human_cost: dict[str, float] = {}
+    const = 0.0
+    if met is not None:
+        st = inst.metric_state(met.name)
+        const = mu * ((st.t_e * st.k0) / met.bound - st.t_m) / t_amax
+    for i in inst.tasks:
+        if inst.able(Agent.HUMAN, i):
+            extra = 0.0
+            if met is not None:
+                extra = mu * inst.time[Agent.HUMAN, i] * inst.load[met.name, i] / (
+                    met.bound * t_amax)
+            human_cost[i] = inst.cost[Agent.HUMAN, i] + extra
+    cheapest = sum(min(human_cost.get(i, math.inf), inst.cost.get((Agent.ROBOT, i), math.inf))
+                   for i in inst.tasks)
+    total = max(sum(inst.time.get((Agent.HUMAN, i), 0.0) for i in inst.tasks),
+                sum(inst.time.get((Agent.ROBOT, i), 0.0) for i in inst.tasks))
+    reach = total  # no agent's load is ever above this
+    time_w = (1.0 - mu) / t_amax
+    if upper is not None and time_w > 0:
+        # a plan whose max(H, R) alone takes it over `upper` is no optimum: clip there
+        reach = min(reach, max(0.0, (upper - cheapest - const) / time_w))
+    q = _grid(inst, reach)  # the grid step: times are floored to multiples of it
+    cells = int(reach // q) + 1
+    h_steps = {i: int(inst.time[Agent.HUMAN, i] // q) for i in human_cost}
+    r_steps = {i: int(inst.time[Agent.ROBOT, i] // q) for i in inst.tasks
+               if inst.able(Agent.ROBOT, i)}
+    table = np.full((cells, cells), np.inf)  # [h, r] in grid steps: the least priced costs
+    table[0, 0] = 0.0
+    for n_done, i in enumerate(inst.tasks):
+        if n_done % 8 == 0 and time.perf_counter() > deadline:
+            return None
+        out = np.full_like(table, np.inf)
+        if i in human_cost:
+            _shift(out, table, h_steps[i], 0, human_cost[i])
+        if i in r_steps:
+            _shift(out, table, r_steps[i], 1, inst.cost[Agent.ROBOT, i])
+        table = out
+    steps = np.arange(cells, dtype=float) * q
+    inside = float((table + time_w * np.maximum(steps[:, None], steps[None, :])).min())
+    # the loads dropped past the table's end: max(H, R) >= cells * q there
+    beyond = cheapest + time_w * cells * q
+    return min(inside, beyond) + const - _EPS
+
+
+def _grid(inst: Instance, reach: float) -> float:
+    """The times' common step when they have one within MAX_CELLS of `reach` (whole seconds,
+    tenths): the bound is then exact; else a coarser step that floors them."""
+    for unit in (1.0, 0.5, 0.1):
+        ticks = [round(t / unit) for t in inst.time.values()]
+        if all(abs(k * unit - t) < 1e-9 for k, t in zip(ticks, inst.time.values(), strict=True)):
+            g = unit * math.gcd(*ticks) if any(ticks) else unit
+            if reach / g <= MAX_CELLS:
+                return g
+            break
+    return max(reach / MAX_CELLS, 1e-9)
+
+
+def _shift(out: np.ndarray, table: np.ndarray, steps: int, axis: int, cost: float) -> None:
+    """out = min(out, table moved `steps` along `axis` + cost); what moves past the table's
+    end is dropped (the caller bounds those loads by `beyond`)."""
+    cells = table.shape[0]
+    if steps >= cells:
+        return
+    if axis == 0:
+        np.minimum(out[steps:, :], table[:cells - steps, :] + cost, out=out[steps:, :])
+    else:
+        np.minimum(out[:, steps:], table[:, :cells - steps] + cost, out=out[:, steps:])
