@@ -22,8 +22,9 @@ import numpy as np
 from cellctl.core.assignment.instance import Instance
 from cellctl.core.model import Agent
 
-MU_STEPS = (0.1, 0.2, 0.3, 0.4, 0.5)  # an average metric's prices tried, one metric at a time
-# (measured best: 0 on random-40-0/1, 0.1 on random-40-2/3, 0.3 on random-20-4)
+MU_STEP = 0.05  # an average metric's prices tried, one metric at a time, in these steps ...
+MU_MAX = 0.6  # ... up to this (measured best: 0 - 0.125 on the 40-task family, 0.3 on
+# random-20-4; 0.075 lifts random-40-0 from 26.22 at 0 and 26.21 at 0.1 to 26.30)
 MAX_CELLS = 500  # grid steps per agent, at most: a pass is cells^2 per task (~40 ms at 400)
 _EPS = 1e-9
 
@@ -39,20 +40,30 @@ def load_bound(inst: Instance, upper: float | None, deadline: float) -> float:
         return 0.0
     average = [m for m in inst.metrics if m.kind == "average"]
     best = 0.0
-    got = _priced_pass(inst, None, 0.0, upper, deadline)
-    if got is None:
+    got0 = _priced_pass(inst, None, 0.0, upper, deadline)
+    if got0 is None:
         return 0.0
-    best = got
+    best = got0
     for met in average:
         if met.bound <= 0:
             continue
-        for mu in MU_STEPS:  # the bound is concave in mu: up while it rises
-            got = _priced_pass(inst, met, mu, upper, deadline)
+        # the bound is concave in mu (a least of functions linear in it): up by MU_STEP while it
+        # rises, then one look half a step to either side of the best
+        at, top = 0.0, got0
+        while at + MU_STEP <= MU_MAX + _EPS:
+            got = _priced_pass(inst, met, at + MU_STEP, upper, deadline)
             if got is None:
                 return best
-            if got <= best:
+            if got <= top:
                 break
-            best = got
+            at, top = at + MU_STEP, got
+        for mu in (at - MU_STEP / 2, at + MU_STEP / 2):
+            if 0.0 < mu <= MU_MAX + _EPS:
+                got = _priced_pass(inst, met, mu, upper, deadline)
+                if got is None:
+                    return max(best, top)
+                top = max(top, got)
+        best = max(best, top)
     return best
 
 
@@ -88,17 +99,29 @@ def _priced_pass(inst: Instance, met, mu: float, upper: float | None,
                if inst.able(Agent.ROBOT, i)}
     table = np.full((cells, cells), np.inf)  # [h, r] in grid steps: the least priced costs
     table[0, 0] = 0.0
+    spare = np.full_like(table, np.inf)
+    hi_h = hi_r = 1  # the rows and columns reached so far: only they are worked on
     for n_done, i in enumerate(inst.tasks):
         if n_done % 8 == 0 and time.perf_counter() > deadline:
             return None
-        out = np.full_like(table, np.inf)
-        if i in human_cost:
-            _shift(out, table, h_steps[i], 0, human_cost[i])
-        if i in r_steps:
-            _shift(out, table, r_steps[i], 1, inst.cost[Agent.ROBOT, i])
-        table = out
+        dh, dr = h_steps.get(i), r_steps.get(i)
+        new_h = min(cells, max(hi_h + (dh or 0), hi_h))
+        new_r = min(cells, max(hi_r + (dr or 0), hi_r))
+        out = spare[:new_h, :new_r]
+        out.fill(np.inf)
+        src = table[:hi_h, :hi_r]
+        if dh is not None and dh < new_h:  # the human does task i
+            rows = min(hi_h, new_h - dh)
+            np.add(src[:rows, :], human_cost[i], out=out[dh:dh + rows, :hi_r])
+        if dr is not None and dr < new_r:  # the robot does it
+            cols = min(hi_r, new_r - dr)
+            np.minimum(out[:hi_h, dr:dr + cols], src[:, :cols] + inst.cost[Agent.ROBOT, i],
+                       out=out[:hi_h, dr:dr + cols])
+        table, spare = spare, table
+        hi_h, hi_r = new_h, new_r
+    table = table[:hi_h, :hi_r]
     steps = np.arange(cells, dtype=float) * q
-    inside = float((table + time_w * np.maximum(steps[:, None], steps[None, :])).min())
+    inside = float((table + time_w * np.maximum(steps[:hi_h, None], steps[None, :hi_r])).min())
     # the loads dropped past the table's end: max(H, R) >= cells * q there
     beyond = cheapest + time_w * cells * q
     return min(inside, beyond) + const - _EPS
@@ -115,15 +138,3 @@ def _grid(inst: Instance, reach: float) -> float:
                 return g
             break
     return max(reach / MAX_CELLS, 1e-9)
-
-
-def _shift(out: np.ndarray, table: np.ndarray, steps: int, axis: int, cost: float) -> None:
-    """out = min(out, table moved `steps` along `axis` + cost); what moves past the table's
-    end is dropped (the caller bounds those loads by `beyond`)."""
-    cells = table.shape[0]
-    if steps >= cells:
-        return
-    if axis == 0:
-        np.minimum(out[steps:, :], table[:cells - steps, :] + cost, out=out[steps:, :])
-    else:
-        np.minimum(out[:, steps:], table[:, :cells - steps] + cost, out=out[:, steps:])
