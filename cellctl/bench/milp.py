@@ -6,7 +6,7 @@ once per instance under the 2 s deadline a plan gets between two jobs; there the
 matters is the gap at the deadline, and the plain model's time and gap are shown beside it, and
 beside them each alternative tried for issue 11 (`alternatives`: the strong MILP alone with CBC
 and with HiGHS, the exact search then HiGHS, the planner without its windows, without the
-loads bound (loads.py) and with that bound for the gap only, not as a cut).
+loads bound (loads.py), and with that bound also as a cut objective >= bound in CBC).
 """
 
 from __future__ import annotations
@@ -52,8 +52,8 @@ ALTERNATIVES: dict[str, tuple[str, str, dict]] = {
     "milp_highs": ("highs", "strong", {"exact": False, "windows": False}),
     "exact_highs": ("highs", "strong", {}),
     "no_windows": ("cbc", "strong", {"windows": False}),  # the planner without window.py
-    "no_loads": ("cbc", "strong", {"loads": False}),  # without loads.py's bound and cut
-    "loads_no_cut": ("cbc", "strong", {"bound_cut": False}),  # its bound for the gap only
+    "no_loads": ("cbc", "strong", {"loads": False}),  # without loads.py's bound
+    "loads_cut": ("cbc", "strong", {"bound_cut": True}),  # its bound also as a cut in CBC
 }
 
 

@@ -10,7 +10,7 @@ The order within the deadline (strong formulation): the exact search over the jo
 (exact.py) with up to EXACT_SHARE of the time, which answers alone when it proves the optimum
 (chain-like jobs, the paper's); else the MILP from a local-search start, its gap taken against
 the best of CBC's bound, simple_bound, the exact search's bound and the agents' loads bound
-(loads.py, also a cut in the MILP); a proven MILP optimum is
+(loads.py); a proven MILP optimum is
 then made canonical (canonical.py); on big jobs a plan the MILP has not proven is improved by
 re-planning windows of its levels exactly (window.py). The plan's "solver" stays the
 configured MILP solver.
@@ -79,7 +79,7 @@ def solve_job(cell: Cell, job: str, state: JobQualityState | None = None, *,
 def solve_instance(inst: Instance, *, solver: str = "cbc", time_limit_s: float = 5.0,
                    formulation: str = "strong", warm_start: bool = True,
                    canonical: bool = True, exact: bool = True, windows: bool = True,
-                   loads: bool = True, bound_cut: bool = True) -> Plan:
+                   loads: bool = True, bound_cut: bool = False) -> Plan:
     """Solve `inst` within `time_limit_s`, which covers the whole call after the solver is loaded.
 
     That is the starting plan (greedy, then local search), building the model, CBC and
@@ -90,8 +90,10 @@ def solve_instance(inst: Instance, *, solver: str = "cbc", time_limit_s: float =
     formulation) the exact search (exact.py) runs first and answers when it proves the optimum.
     With `windows`, on big jobs the MILP leaves WINDOWS_SHARE of its time to re-planning
     windows of its plan exactly (window.py) when it has not proven it optimal. With `loads`
-    (and the strong formulation) the agents' whole loads give a lower bound (loads.py), for
-    the gap and, with `bound_cut`, as the cut objective >= bound in the MILP.
+    (and the strong formulation) the agents' whole loads give a lower bound (loads.py) for
+    the gap; with `bound_cut` also as the cut objective >= bound in the MILP (off: measured on
+    the 40-task family, CBC's plans at 2 s then swing either way with the bound's value, e.g.
+    random-40-0 26.42 with the cut at 26.22, 28.19 at 26.30, 26.69 without).
     """
     load_solver(solver)
     t0 = time.perf_counter()
