@@ -4,8 +4,9 @@ Every level lasts as long as its longer agent, so c >= max(H, R), H and R the hu
 robot's total work, and an average metric's pause makes c at least its need. The LP relaxation
 sees this only for fractional splits of the tasks; over whole tasks (an exact two-agent
 knapsack, a dynamic programme over (H, R) with the least costs) the bound is higher. Measured on
-the bench's 40-task family: 26.22 / 25.92 / 27.38 / 27.95 against CBC's root bounds 26.15 /
-25.87 / 27.36 / 27.96, at ~10-40 ms a pass. An average metric is priced (Lagrange, as in
+the bench's 40-task family: 26.30 / 25.92 / 27.43 / 27.97 against CBC's root bounds 26.15 /
+25.87 / 27.36 / 27.96 (CBC's bound does not move after its root in 40 s), in 0.03-0.25 s for
+all the prices (unloaded). An average metric is priced (Lagrange, as in
 ideals.Prices): c_eff >= (1 - mu) max(H, R) + mu need(W) for 0 <= mu <= 1, need linear in the
 human's loads, so the price goes into the human's costs; the best of a few prices is kept.
 Summed metrics are left out (a relaxation). Times are floored to a grid (a relaxation too), so
@@ -39,7 +40,6 @@ def load_bound(inst: Instance, upper: float | None, deadline: float) -> float:
     if not inst.tasks:
         return 0.0
     average = [m for m in inst.metrics if m.kind == "average"]
-    best = 0.0
     got0 = _priced_pass(inst, None, 0.0, upper, deadline)
     if got0 is None:
         return 0.0
