@@ -5,8 +5,8 @@ solved to proven optimality many times and the medians compared. The random fami
 once per instance under the 2 s deadline a plan gets between two jobs; there the figure that
 matters is the gap at the deadline, and the plain model's time and gap are shown beside it, and
 beside them each alternative tried for issue 11 (`alternatives`: the strong MILP alone with CBC
-and with HiGHS, the exact search then HiGHS, the planner without its windows, without the
-loads bound (loads.py), and with that bound also as a cut objective >= bound in CBC).
+and with HiGHS, the exact search then HiGHS, the planner without its windows, and without
+the loads bound (loads.py)).
 """
 
 from __future__ import annotations
@@ -53,7 +53,6 @@ ALTERNATIVES: dict[str, tuple[str, str, dict]] = {
     "exact_highs": ("highs", "strong", {}),
     "no_windows": ("cbc", "strong", {"windows": False}),  # the planner without window.py
     "no_loads": ("cbc", "strong", {"loads": False}),  # without loads.py's bound
-    "loads_cut": ("cbc", "strong", {"bound_cut": True}),  # its bound also as a cut in CBC
 }
 
 

@@ -32,7 +32,6 @@ from cellctl.core.assignment.formulation import (
     level_ranges,
     load_solver,
     max_levels,
-    objective_expr,
 )
 from cellctl.core.assignment.instance import Instance, build_instance
 from cellctl.core.assignment.loads import load_bound
@@ -61,7 +60,6 @@ WINDOWS_SHARE = 0.35  # measured on the 40-task family: gaps 1.4-3.3 % -> 0.6-2.
 _MILP_ROOT_S = 0.9  # CBC gets at least this when the windows run ...
 _MIN_WINDOWS_S = 0.2  # ... and they at least this
 LOADS_SHARE = 0.15  # of the time left after the start, at most, for loads.py's bound
-_CUT_SLACK = 1e-7  # relative: the bound cut sits this far below the bound (rounding)
 _BUILD_S_PER_VAR = 1.5e-4  # measured ~1e-4 s per level variable (python-mip), with margin
 
 
@@ -79,7 +77,7 @@ def solve_job(cell: Cell, job: str, state: JobQualityState | None = None, *,
 def solve_instance(inst: Instance, *, solver: str = "cbc", time_limit_s: float = 5.0,
                    formulation: str = "strong", warm_start: bool = True,
                    canonical: bool = True, exact: bool = True, windows: bool = True,
-                   loads: bool = True, bound_cut: bool = False) -> Plan:
+                   loads: bool = True) -> Plan:
     """Solve `inst` within `time_limit_s`, which covers the whole call after the solver is loaded.
 
     That is the starting plan (greedy, then local search), building the model, CBC and
@@ -91,9 +89,9 @@ def solve_instance(inst: Instance, *, solver: str = "cbc", time_limit_s: float =
     With `windows`, on big jobs the MILP leaves WINDOWS_SHARE of its time to re-planning
     windows of its plan exactly (window.py) when it has not proven it optimal. With `loads`
     (and the strong formulation) the agents' whole loads give a lower bound (loads.py) for
-    the gap; with `bound_cut` also as the cut objective >= bound in the MILP (off: measured on
-    the 40-task family, CBC's plans at 2 s then swing either way with the bound's value, e.g.
-    random-40-0 26.42 with the cut at 26.22, 28.19 at 26.30, 26.69 without).
+    the gap. Not as a cut objective >= bound in the MILP: measured on the 40-task family,
+    CBC's plans at 2 s then swing either way with the bound's value (random-40-0: 26.42 with
+    the cut at 26.22, 28.19 at 26.30, 26.69 without).
     """
     load_solver(solver)
     t0 = time.perf_counter()
@@ -121,8 +119,6 @@ def solve_instance(inst: Instance, *, solver: str = "cbc", time_limit_s: float =
             if quick is not None:
                 return quick
     f = build(inst, formulation, solver)
-    if lower > 0 and bound_cut:  # a valid inequality: CBC's root bound starts from it
-        f.model += objective_expr(inst, f) >= lower - _CUT_SLACK * max(1.0, abs(lower))
     if start is not None:
         f.model.start = [(v, 1.0 if k in start else 0.0) for k, v in f.x.items()]
         if deadline - time.perf_counter() < _MIN_SOLVE_S:
