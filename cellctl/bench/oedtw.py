@@ -39,6 +39,8 @@ import numpy as np
 from cellctl.core.monitoring.oedtw import OpenEndDTW
 from cellctl.core.monitoring.oedtw_monitor import OEDTWMonitor
 from cellctl.core.monitoring.remaining import (
+    OperatorPace,
+    remaining,
     remaining_nominal,
     remaining_rate,
     remaining_weighted,
@@ -89,7 +91,7 @@ def accuracy(n_exec: int = 40, seed: int = 0, perturbation: Perturbation | None 
     keys = ("plain", "robust", "monitor") + tuple(
         f"{e}{part}" for e in estimators for part in ("", "_early", "_late"))
     errs: dict[str, list[float]] = {k: [] for k in keys}
-    paces: list[float] = []  # real / nominal of the executions so far (the operator's pace)
+    pace = OperatorPace()  # real / nominal of the executions so far, as the controller keeps it
     for k in range(n_exec):
         nominal = float(rng.choice(NOMINALS))
         tpl = make_template(f"B{k}", nominal, seed=seed, rest=rest)
@@ -111,10 +113,9 @@ def accuracy(n_exec: int = 40, seed: int = 0, perturbation: Perturbation | None 
                           for x, t in zip(p, ex.times, strict=True)])
         weighted = np.array([remaining_weighted(x, t, nominal)
                              for x, t in zip(p, ex.times, strict=True)])
-        pace = float(np.exp(np.mean(np.log(paces)))) if paces else 1.0
-        paced = np.array([remaining_weighted(x, t, nominal, pace)
-                          for x, t in zip(p, ex.times, strict=True)])
-        paces.append(ex.duration / nominal)
+        paced = np.array([remaining("paced", progress=x, elapsed=t, nominal=nominal,
+                                    pace=pace.value) for x, t in zip(p, ex.times, strict=True)])
+        pace.done(nominal, ex.duration)
         known = (1.0 - p) * ex.duration  # not an estimator: the task's real duration known
         early = ex.progress < EARLY
         for name, r in (("nominal", nom), ("rate", rate), ("blend", blend),

@@ -196,8 +196,9 @@ def parse_cell(data: Mapping[str, Any], path: str | Path = "<cell>") -> Cell:
     monitoring = MonitoringConfig(
         method=ck.string(mon_t, "method", "monitoring", "elapsed", ("oedtw", "elapsed"))
         or "elapsed",
-        remaining=ck.string(mon_t, "remaining", "monitoring", "rate", REMAINING_METHODS)
-        or "rate",
+        remaining=ck.string(mon_t, "remaining", "monitoring", MonitoringConfig().remaining,
+                            REMAINING_METHODS)
+        or MonitoringConfig().remaining,
         stream=ck.string(mon_t, "stream", "monitoring", None),
         references=(base / refs) if refs else None,
     )

@@ -96,7 +96,7 @@ class AssignmentConfig:
 @dataclass(frozen=True)
 class MonitoringConfig:
     method: str = "elapsed"  # oedtw | elapsed
-    remaining: str = "rate"  # rate | nominal | weighted
+    remaining: str = "paced"  # rate | nominal | weighted | paced (never worse than nominal, §9)
     stream: str | None = None
     references: Path | None = None
 

@@ -276,6 +276,11 @@ class ScanRunner:
                                 self.timeout_factor * nominal + self.timeout_margin)
         elif isinstance(c, TaskEnded) and c.agent is Agent.ROBOT:
             self.timers.cancel(ROBOT_TIMER)
+        elif isinstance(c, TaskEnded) and c.outcome == "done":  # the human's: the pace learns
+            h = self._started.get(Agent.HUMAN)
+            if h is not None and h[0] == c.task:
+                self.monitor.task_done(c.task, self.cell.tasks[c.task].time(Agent.HUMAN),
+                                       c.time - h[1])
         elif isinstance(c, ChartError):
             self.cellchart.fail(reason=str(c))
         self.trail(c, self._level())

@@ -49,6 +49,9 @@ class WristMonitor:
         self.trace.append(Estimate(task, elapsed, r, self.monitor.progress(task, elapsed)))
         return r
 
+    def task_done(self, task: str, nominal: float, duration: float) -> None:
+        self.monitor.task_done(task, nominal, duration)
+
     def _feed(self, task: str, elapsed: float) -> None:
         m = self.world.human_motion()
         if m is None or m.task != task:

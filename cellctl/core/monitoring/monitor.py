@@ -9,12 +9,16 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Protocol
 
-from cellctl.core.monitoring.remaining import remaining, remaining_elapsed
+from cellctl.core.monitoring.remaining import OperatorPace, remaining, remaining_elapsed
 
 
 class HumanMonitor(Protocol):
     def remaining(self, task: str, nominal: float, elapsed: float) -> float:
         """Estimated seconds left on `task`, begun `elapsed` seconds ago (nominal time given)."""
+        ...
+
+    def task_done(self, task: str, nominal: float, duration: float) -> None:
+        """The human finished `task` in `duration` s: what the paced estimate learns from."""
         ...
 
 
@@ -23,6 +27,9 @@ class ElapsedMonitor:
 
     def remaining(self, task: str, nominal: float, elapsed: float) -> float:
         return remaining_elapsed(elapsed, nominal)
+
+    def task_done(self, task: str, nominal: float, duration: float) -> None:
+        """Elapsed time has no progress to scale: nothing to learn."""
 
 
 class ProgressMonitor:
@@ -35,7 +42,11 @@ class ProgressMonitor:
     def __init__(self, progress: Callable[[str], float | None], method: str = "rate") -> None:
         self._progress = progress
         self.method = method
+        self.pace = OperatorPace()
 
     def remaining(self, task: str, nominal: float, elapsed: float) -> float:
         return remaining(self.method, progress=self._progress(task), elapsed=elapsed,
-                         nominal=nominal)
+                         nominal=nominal, pace=self.pace.value)
+
+    def task_done(self, task: str, nominal: float, duration: float) -> None:
+        self.pace.done(nominal, duration)

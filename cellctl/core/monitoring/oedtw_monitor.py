@@ -24,7 +24,7 @@ from numpy.typing import ArrayLike
 from cellctl.core.model import Cell
 from cellctl.core.monitoring.monitor import ElapsedMonitor, HumanMonitor
 from cellctl.core.monitoring.oedtw import DEFAULT_RATE, OpenEndDTW
-from cellctl.core.monitoring.remaining import METHODS, remaining
+from cellctl.core.monitoring.remaining import METHODS, OperatorPace, remaining
 
 MAX_BRIDGE_S = 1.0  # gaps longer than this are not interpolated (the operator may have moved)
 STALE_S = 1.0  # no frame for this long: the stream is considered lost for the task in hand
@@ -39,6 +39,7 @@ class OEDTWMonitor:
         if method not in METHODS:
             raise ValueError(f"unknown remaining-time method {method!r} ({' | '.join(METHODS)})")
         self.method = method
+        self.pace = OperatorPace()
         self.rate = rate
         self.max_bridge_s = max_bridge_s
         self.stale_s = stale_s
@@ -131,7 +132,11 @@ class OEDTWMonitor:
         if task != self._task:
             self.start(task)
         return remaining(self.method, progress=self.progress(task, elapsed), elapsed=elapsed,
-                         nominal=nominal)
+                         nominal=nominal, pace=self.pace.value)
+
+    def task_done(self, task: str, nominal: float, duration: float) -> None:
+        """HumanMonitor: the operator's pace learns from each finished task."""
+        self.pace.done(nominal, duration)
 
 
 def monitor_from_config(cell: Cell, references: Mapping[str, ArrayLike] | None
