@@ -319,7 +319,7 @@ class CellChart(Chart):
     def _rescheduled(self, a: ex_.Rescheduled) -> None:
         self._log.info("reschedule", tasks=list(a.tasks), returned=list(a.returned),
                        t_res=round(a.t_res, 3), window=round(a.window, 3), **self.context())
-        self.emit(RescheduledAt(a.tasks, a.level, a.t_res, a.window, self.now, a.returned))
+        self.emit(RescheduledAt(a, self.now))
 
     def _went_ahead(self, a: ex_.WentAhead) -> None:
         self._log.info("went ahead", moved=list(a.tasks), by=a.why, **self.context())

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from cellctl.core.model import Agent, JobQualityState, Plan
-from cellctl.core.scheduler.execution import Message
+from cellctl.core.scheduler.execution import Message, Rescheduled
 
 
 @dataclass(frozen=True)
@@ -112,12 +112,8 @@ class Answered:
 class RescheduledAt:
     """The scheduler's Rescheduled, stamped with the cell time it happened (for the trail)."""
 
-    tasks: tuple[str, ...]
-    level: int
-    t_res: float
-    window: float
+    moved: Rescheduled
     time: float
-    returned: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)

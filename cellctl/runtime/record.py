@@ -82,9 +82,10 @@ def to_record(cmd: Any, level: int | None) -> Record | None:
         return {"kind": "plan_asked", "job": cmd.job, "position": cmd.position,
                 "state": state_to_json(cmd.state)}
     if isinstance(cmd, RescheduledAt):
-        return {"kind": "rescheduled", "t": cmd.time, "tasks": list(cmd.tasks),
-                "level": level_number(cmd.level), "t_res": cmd.t_res, "window": cmd.window,
-                "returned": list(cmd.returned)}
+        m = cmd.moved
+        return {"kind": "rescheduled", "t": cmd.time, "tasks": list(m.tasks),
+                "level": level_number(m.level), "t_res": m.t_res, "window": m.window,
+                "returned": list(m.returned)}
     if isinstance(cmd, RobotCommand):
         return {"kind": "robot_command", "code": cmd.code, "task": cmd.task, "level": lv}
     if isinstance(cmd, Held):

@@ -71,8 +71,8 @@ def test_t6_slow_t10_pulled_at_24_goes_back_when_t6_overruns(t10_cell, t10_plan,
     assert (t10["level"], t10["start"], t10["end"]) == (2, pytest.approx(93.0),
                                                          pytest.approx(101.0))
     pulled, back = run.reschedules
-    assert pulled.tasks == ("T10",) and pulled.time == pytest.approx(24.0, abs=0.02)
-    assert back.tasks == () and back.returned == ("T10",)
+    assert pulled.moved.tasks == ("T10",) and pulled.time == pytest.approx(24.0, abs=0.02)
+    assert back.moved.tasks == () and back.moved.returned == ("T10",)
     assert 49.0 <= back.time <= 49.0 + 0.02
 
 

@@ -43,7 +43,7 @@ def test_t5_slow_with_rescheduling_t1_joins_level_1(paper_cell, paper_j1, paper_
     assert j1["makespan"] == pytest.approx(90.0)
     assert j1["idle"]["robot"] == pytest.approx(90.0 - 73.0)
     assert j1["idle"]["human"] == pytest.approx(0.0)
-    assert [m.tasks for m in run.reschedules if m.level == 0] == [("T1",)]
+    assert [m.moved.tasks for m in run.reschedules if m.moved.level == 0] == [("T1",)]
 
 
 def test_t5_slow_without_rescheduling_keeps_the_level_barrier(paper_cell, paper_j1, paper_j2,
