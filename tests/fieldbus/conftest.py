@@ -35,12 +35,6 @@ def cellctl_command() -> list[str]:
     return [sys.executable, "-c", "from cellctl.cli import main; main()"]
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 class Proc:
     """A simulator process that printed its ready line."""
 
@@ -119,7 +113,8 @@ def spawn(tmp_path: Path) -> Iterator[Any]:
 
 @pytest.fixture
 def hub(spawn: Any) -> Proc:
-    return spawn(["sim-bus", "--port", str(free_port())])
+    """A sim-bus hub on a port the system chose (port 0; its ready line names the port)."""
+    return spawn(["sim-bus", "--port", "0"])
 
 
 def wait_until(cond: Any, timeout: float, step: float = 0.01) -> bool:
@@ -138,9 +133,12 @@ def wait() -> Any:
 
 
 @pytest.fixture
-def port() -> Any:
-    """port(): a free loopback TCP port."""
-    return free_port
+def dead_port() -> Iterator[int]:
+    """A loopback port nobody listens on and nobody else can take while the test runs: bound,
+    not listening, so a connect is refused (no free-port guess that another process wins)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        yield int(s.getsockname()[1])
 
 
 def vcan_unavailable() -> str | None:

@@ -107,9 +107,9 @@ def test_panel_heartbeat_lost_and_regained(hub: Any, spawn: Any) -> None:
         d.close()
 
 
-def test_hub_restarted_under_driver_and_panel(spawn: Any, port: Any) -> None:
-    hub_port = port()
-    hub = spawn(["sim-bus", "--port", str(hub_port)])
+def test_hub_restarted_under_driver_and_panel(spawn: Any) -> None:
+    hub = spawn(["sim-bus", "--port", "0"])
+    hub_port = hub.info["port"]  # the restarted hub takes the port the first one was given
     d = driver_for(hub_port)
     events: list[PanelEvent] = []
     try:

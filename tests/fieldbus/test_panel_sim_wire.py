@@ -210,7 +210,7 @@ def test_nmt_states_as_canopen_keeps_them(hub: Any, spawn: Any) -> None:
         ctl.close()
 
 
-def test_unknown_interface_exits_2_and_no_hub_is_a_warning(spawn: Any, port: Any,
+def test_unknown_interface_exits_2_and_no_hub_is_a_warning(spawn: Any, dead_port: int,
                                                            tmp_path: Path) -> None:
     r = subprocess.run([sys.executable, "-m", "cellctl", "sim-panel", "--cell", str(CELL),
                         "--interface", "bogus"], capture_output=True, text=True, timeout=30)
@@ -219,7 +219,7 @@ def test_unknown_interface_exits_2_and_no_hub_is_a_warning(spawn: Any, port: Any
     assert '"ready"' not in r.stdout and "Traceback" not in r.stderr
     # no hub listening: up and retrying, and saying so at warning level, not once per retry
     p = spawn(["sim-panel", "--cell", str(CELL), "--interface", "socketcand", "--host",
-               "127.0.0.1", "--port", str(port()), "--channel", "can0"])
+               "127.0.0.1", "--port", str(dead_port), "--channel", "can0"])
 
     def warnings() -> list[dict[str, Any]]:
         out = []

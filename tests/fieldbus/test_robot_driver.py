@@ -342,12 +342,15 @@ def test_modbus_cut_mid_task_reads_back_and_never_resends(tmp_path: Path) -> Non
     asyncio.run(main())
 
 
-def test_robot_killed_and_restarted_mid_task(spawn: Any, port: Any, tmp_path: Path) -> None:
+def test_robot_killed_and_restarted_mid_task(spawn: Any, tmp_path: Path) -> None:
     log = tmp_path / "runs.jsonl"
-    mport, dport = port(), port()
-    args = ["sim-robot", "--cell", str(CELL), "--port", str(mport), "--dashboard-port",
-            str(dport), "--log", str(log), "--speed", "1"]
+    args = ["sim-robot", "--cell", str(CELL), "--port", "0", "--dashboard-port", "0",
+            "--log", str(log), "--speed", "1"]
     first = spawn(args)
+    # the restarted robot comes back on the ports the system gave the first one
+    mport, dport = first.info["port"], first.info["dashboard_port"]
+    args[args.index("--port") + 1] = str(mport)
+    args[args.index("--dashboard-port") + 1] = str(dport)
 
     async def main() -> list[RobotEvent]:
         d = SpyRobot("127.0.0.1", mport, dport)
