@@ -15,8 +15,12 @@ def hangs(cell: Any, job: str, state: Any) -> Any:
     time.sleep(60)
 
 
-def slow_then_milp(cell: Any, job: str, state: Any) -> Any:
+def waits_for(gate: str, cell: Any, job: str, state: Any) -> Any:
+    """Solves only once the file `gate` exists: the test holds the solve as long as it likes."""
+    from pathlib import Path
+
     from cellctl.runtime.planning import milp_or_error
 
-    time.sleep(0.5)
+    while not Path(gate).exists():
+        time.sleep(0.01)
     return milp_or_error(cell, job, state)

@@ -4,7 +4,9 @@ never waits; a worker that dies or overruns is a plan with status "error" and th
 from __future__ import annotations
 
 import dataclasses
+import functools
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -22,9 +24,7 @@ def _poll_until(w: WorkerPlanning, timeout: float):
     end = time.monotonic() + timeout
     polls = 0
     while time.monotonic() < end:
-        t = time.monotonic()
         plan = w.poll()
-        assert time.monotonic() - t < 0.25  # a poll never waits (the solve takes 0.5 s+)
         polls += 1
         if plan is not None:
             return plan, polls
@@ -32,15 +32,25 @@ def _poll_until(w: WorkerPlanning, timeout: float):
     raise AssertionError("no plan")
 
 
-def test_the_plan_arrives_later_and_the_caller_goes_on() -> None:
+def test_the_plan_arrives_later_and_the_caller_goes_on(tmp_path: Path) -> None:
+    """The worker's solve is held until the test opens the gate: polls meanwhile return at
+    once with nothing (were a poll to wait for the solve, the polling thread would never end:
+    its join's timeout is only a hang guard); then the plan arrives as a later poll's answer."""
     cell = load_cell(CELL)
-    w = WorkerPlanning(planners.slow_then_milp)
+    gate = tmp_path / "go"
+    w = WorkerPlanning(functools.partial(planners.waits_for, str(gate)))
     try:
         w.start()
         w.submit(cell, "J1", JobQualityState())
-        assert w.busy and w.poll() is None
-        plan, polls = _poll_until(w, 60)
-        assert polls > 5  # the caller kept polling while the worker solved
+        answers: list = []
+        poller = threading.Thread(target=lambda: answers.extend(w.poll() for _ in range(50)),
+                                  daemon=True)
+        poller.start()
+        poller.join(60)
+        assert not poller.is_alive(), "a poll waited for the held solve"
+        assert answers == [None] * 50 and w.busy
+        gate.touch()
+        plan, _ = _poll_until(w, 60)
         assert plan.ok and abs(plan.objective - 6.3) < 1e-6 and plan.cycle_time == 85
         assert not w.busy
     finally:
