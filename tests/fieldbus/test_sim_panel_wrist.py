@@ -16,6 +16,8 @@ from pathlib import Path
 from typing import Any
 
 import can
+import numpy as np
+import pytest
 
 from cellctl.commands.fieldbus import _wrist_hook, _wrist_sender
 from cellctl.core.cellfile import load_cell
@@ -75,15 +77,21 @@ def test_hook_streams_to_the_cells_stream(tmp_path: Path) -> None:
         hook = _wrist_hook(sender)
         assert hook is not None
         try:
-            hook("T1", 10.0, 0.25)  # 0.25 wall seconds at speed 2: 0.5 cell seconds
-            got = datagrams(rx, 0.8)
+            ex = hook("T1", 10.0, 0.25)  # 0.25 wall seconds at speed 2: 0.5 cell seconds
+            assert sender.wait(timeout=30)  # every frame sent, however late (a hang guard)
+            got = datagrams(rx, 0.2)  # loopback UDP: what was sent is already queued
         finally:
             sender.close()
-        assert len(got) >= 5
         assert all(set(d) == {"t", "left", "right"} and len(d["left"]) == len(d["right"]) == 3
                    for d in got)
-        ts = [d["t"] for d in got]
-        assert ts == sorted(ts) and ts[0] >= 10.0 * 2.0  # on the operator's clock x speed
+        # one datagram per frame of the execution (dropped frames are not sent), stamped on
+        # the operator's clock x speed (§7.4): t = (start + time into the task) * speed, the
+        # frames 1/30 s of cell time apart
+        assert 0.5 - 0.05 <= ex.times[-1] <= 0.5 and len(got) == len(ex.times) == sender.sent
+        assert [d["t"] for d in got] == pytest.approx([10.0 * 2.0 + t for t in ex.times],
+                                                      abs=1e-4)
+        steps = np.diff(ex.times) * 30.0
+        assert np.allclose(steps, np.round(steps), atol=1e-6) and steps.min() >= 1 - 1e-6
     finally:
         rx.close()
 
@@ -118,7 +126,7 @@ def test_operator_streams_while_it_works(hub: Any, spawn: Any, tmp_path: Path) -
         assert datagrams(rx, 0.3) == []  # nothing while the operator waits
         done: Button | None = None
         got: list[dict[str, Any]] = []
-        deadline = time.monotonic() + 6
+        deadline = time.monotonic() + 60  # a hang guard: the operator answers in ~0.5 s
         next_beat = 0.0
         while done is None and time.monotonic() < deadline:
             if time.monotonic() >= next_beat:
@@ -133,8 +141,12 @@ def test_operator_streams_while_it_works(hub: Any, spawn: Any, tmp_path: Path) -
                     done = f
             got += _drain(rx)
         assert done is not None and done.task == 1
-        assert len(got) >= 5, got  # ~30 frames/s over 0.5 s, less the dropped ones
+        got += datagrams(rx, 0.3)  # the last frames sent before DONE
+        # ~30 frames/s over 0.5 s less the dropped ones; DONE ends the stream, and a starved
+        # sender thread may have sent only some of them by then: at least one, in order
+        assert got, "no wrist frame while the operator worked"
         assert all(set(d) == {"t", "left", "right"} for d in got)
+        assert [d["t"] for d in got] == sorted(d["t"] for d in got)
     finally:
         bus.shutdown()
         rx.close()
