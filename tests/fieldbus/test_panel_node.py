@@ -77,3 +77,30 @@ def test_short_rpdo_is_emcy_long_is_fine_and_short_nmt_ignored() -> None:
     assert node.display is not None and node.display.robot_task == 9
     node.receive(msg(0x615, bytes([0x40, 0x17, 0x10])), 0.3)  # SDO of DLC 3: ignored
     assert out[-1][0] != 0x595
+
+
+def test_heartbeat_period_follows_0x1017_and_a_late_step_sends_one_beat() -> None:
+    """The node's heartbeat timer in virtual time (the wire tests cannot time it on a loaded
+    machine): 200 ms from the factory, 100 ms once 0x1017 := 100, and a step that comes late
+    (the process was not scheduled) sends one beat, not the ones it missed."""
+    node, out = rig()
+
+    def beats(t0: float, t1: float) -> int:
+        """Beats sent by 10 ms steps in (t0, t1]; steps at odd 5 ms, off every due time."""
+        before = len(out)
+        for k in range(round(t0 * 1000) + 10, round(t1 * 1000) + 1, 10):
+            node.step(k / 1000)
+        return sum(1 for arb, _ in out[before:] if arb == 0x715)
+
+    assert beats(0.005, 2.005) == 10  # 2 s / 200 ms
+    node.receive(msg(0x615, bytes([0x2B, 0x17, 0x10, 0x00, 100, 0, 0, 0])), 2.005)
+    assert out[-1] == (0x595, bytes([0x60, 0x17, 0x10, 0, 0, 0, 0, 0]))
+    # 1 s at 100 ms: ten, and at most one more where the new period starts the beat anew
+    assert 9 <= beats(2.005, 3.005) <= 11
+    assert beats(3.005, 4.005) == 10
+    before = len(out)
+    node.step(4.555)  # 550 ms late: five beats were due
+    assert out[before:] == [(0x715, b"\x7f")]
+    # then every 100 ms again (panel_node re-arms a late beat at `now`, so one more may
+    # follow at the next step: 10 or 11, never the five missed)
+    assert 10 <= beats(4.555, 5.555) <= 11
