@@ -28,7 +28,8 @@ def tx() -> Iterator[socket.socket]:
     s.close()
 
 
-def wait_received(stream: WristStream, n: int, timeout: float = 2.0) -> None:
+def wait_received(stream: WristStream, n: int, timeout: float = 30.0) -> None:
+    """Wait (a hang guard) until the receiver thread has read n datagrams."""
     end = time.monotonic() + timeout
     while stream.counters.received < n and time.monotonic() < end:
         time.sleep(0.005)
@@ -57,15 +58,17 @@ def test_bad_datagrams_dropped_and_counted(tx: socket.socket) -> None:
 
 def test_stale_frames_dropped(tx: socket.socket) -> None:
     now = {"t": 50.0}
-    with WristStream("127.0.0.1", 0, max_age_s=0.2, clock=lambda: now["t"]) as rx:
-        tx.sendto(frame(49.0), rx.address)  # a second old in the sender's time base
+    # max age 1 s: a fresh frame outlives any plausible stall of this test between its send
+    # and its poll (the queue's age is the receiver's monotonic clock: only lower bounds here)
+    with WristStream("127.0.0.1", 0, max_age_s=1.0, clock=lambda: now["t"]) as rx:
+        tx.sendto(frame(48.0), rx.address)  # two seconds old in the sender's time base
         tx.sendto(frame(49.95), rx.address)
         wait_received(rx, 2)
         assert [f.t for f in rx.poll()] == [49.95]
         assert rx.counters.stale == 1
         tx.sendto(frame(50.0), rx.address)
         wait_received(rx, 3)
-        time.sleep(0.3)  # the scan loop fell behind: it waited in the queue too long
+        time.sleep(1.1)  # the scan loop fell behind: it waited in the queue too long
         assert rx.poll() == []
         assert rx.counters.stale == 2
 
@@ -103,12 +106,14 @@ def test_simulated_operator_streams_into_the_monitor() -> None:
     """sim_bus sender -> loopback UDP -> driver -> OE-DTW monitor, at 10x real time."""
     tpl = make_template("T5", 10.0)
     mon = OEDTWMonitor({"T5": tpl.frames()})
-    with WristStream("127.0.0.1", 0, max_age_s=0.5) as rx, \
+    # max_age_s: a frame may wait in the queue as long as a loaded machine keeps the poll
+    # away (losing frames to staleness is test_stale_frames_dropped's, on its own clock)
+    with WristStream("127.0.0.1", 0, max_age_s=30.0) as rx, \
             WristSender({"T5": tpl}, port=rx.address[1], speed=10.0) as tx:
         mon.start("T5")  # the stream's epoch is learnt from its first frame
         ex = tx.on_work("T5", 10.0, 1.2)  # 1.2 wall s at 10x: 12 s of work
         seen: list[float] = []
-        end = time.monotonic() + 5.0
+        end = time.monotonic() + 60.0  # a hang guard: the execution takes 1.2 s
         while time.monotonic() < end:
             for f in rx.poll():
                 mon.feed(f.values, f.t)
@@ -133,6 +138,6 @@ def test_new_work_ends_the_execution_in_progress() -> None:
         tx.on_work("T5", 0.0, 10.0)
         time.sleep(0.2)
         tx.on_work("T1", 0.2, 1.0)  # a task with no template: one is made for it
-        assert tx.wait(timeout=3.0)
+        assert tx.wait(timeout=60.0)  # a hang guard: T1 streams for 1 s
         assert "T1" in tx.templates
         assert tx.sent < 100  # the first execution (300 frames) was cut short
