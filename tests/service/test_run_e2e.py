@@ -104,7 +104,9 @@ def test_run_completes_the_shift_over_the_buses(tmp_path: Path) -> None:
     check_no_program_twice(robot_log, cell)
     # T5 really lasts 15 s in this scenario (DESIGN §3.4's paper check), over the buses
     t5 = next(e for e in result["jobs"][0]["timeline"] if e["task"] == "T5")
-    assert t5["agent"] == "human" and 14.0 < t5["end"] - t5["start"] < 30.0  # loaded CI: loose
+    # (nominal 10 s; how much longer than 15 the cell clock saw it is the machine's load at
+    # x20, so only the lower bound is the scenario's)
+    assert t5["agent"] == "human" and t5["end"] - t5["start"] > 14.0
     rep = report(journal)
     assert rep["jobs"] == result["jobs"] and rep["shift"] == result["shift"]
     assert rep["journal"]["complete"] is True

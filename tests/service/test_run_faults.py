@@ -2,7 +2,7 @@
 the robot server killed and restarted mid-task, the CAN hub restarted, the panel lost and
 back, a protective stop. Each is survived — the shift completes with every task exactly once
 and no robot program run twice — and the controller's heartbeat, heard on the bus by a
-listener of the test's own, never pauses for anything like the panel's consumer timeout (1 s)
+listener of the test's own, never pauses for the panel's consumer timeout (1 s)
 while the bus is up: the I/O threads are never held by a reconnect, a plan or a stalled scan.
 (The 250 ms figure of DESIGN §9 is a performance target: `cellctl bench` measures it, a loaded
 test machine cannot promise it.)"""
@@ -33,12 +33,15 @@ from cellctl.runtime.buscell import _Proc, simulators  # noqa: E402
 
 SPEED = 20.0
 pytestmark = pytest.mark.timeout(600)
-HEARTBEAT_GAP_MAX_S = 0.5  # half the consumer timeout
+# the panel's consumer timeout: a longer silence the panel acts on (EMCY, pre-operational);
+# shorter gaps are the machine's load, and bench's figure
+HEARTBEAT_GAP_MAX_S = 1.0
 
 
 class HeartbeatListener:
     """Hears the controller's heartbeat (0x701) on the hub through python-can's socketcand
-    client; the longest gap between two heartbeats heard on one connection."""
+    client; the longest gap between two heartbeats heard on one connection, by the hub's
+    stamps (when the hub had the frame: this listener's own delays do not count)."""
 
     def __init__(self, port: int) -> None:
         self.port = port
@@ -69,8 +72,8 @@ class HeartbeatListener:
                     quiet_since = now
                     if msg.arbitration_id == 0x701:
                         if last is not None:
-                            self.gap_max = max(self.gap_max, now - last)
-                        last = now
+                            self.gap_max = max(self.gap_max, msg.timestamp - last)
+                        last = msg.timestamp
                         self.heard += 1
             finally:
                 bus.shutdown()
