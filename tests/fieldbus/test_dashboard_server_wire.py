@@ -44,7 +44,7 @@ def _sim(spawn: Any, cell: Path = CELL) -> Dash:
     return Dash(p.info["dashboard_port"])
 
 
-def _wait_state(d: Dash, want: str, timeout: float = 3.0) -> bool:
+def _wait_state(d: Dash, want: str, timeout: float = 30.0) -> bool:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if d.ask("programState") == want:

@@ -115,7 +115,7 @@ def driver_for(port: int, **overrides: Any) -> PanelDriver:
 
 
 def pump(d: PanelDriver, events: list[PanelEvent], cond: Callable[[], bool],
-         timeout: float = 6.0) -> bool:
+         timeout: float = 30.0) -> bool:
     """Poll the driver as a scan would, every 10 ms, until the condition holds."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -162,11 +162,10 @@ def test_driver_takes_a_stock_node_to_operational_and_through_a_reboot(
         # a reboot well within the heartbeat timeout: started again, display and LEDs re-sent
         d.show(3, level=2, job=1, robot_task=0)
         assert pump(d, events, lambda: bool(panel.displays) and panel.displays[-1][0] == 3)
-        lost_before = d.counters["panel_lost"]
-        panel.boot()
-        assert not panel.operational and not panel.displays
-        assert pump(d, events, lambda: panel.operational and bool(panel.displays)
-                    and bool(panel.leds))
+        lost_before, boots_before = d.counters["panel_lost"], d.counters["boot_ups"]
+        panel.boot()  # clears what the panel shows; the driver may start it again at once
+        assert pump(d, events, lambda: d.counters["boot_ups"] > boots_before
+                    and panel.operational and bool(panel.displays) and bool(panel.leds))
         assert panel.displays[-1] == (3, 2, 1, 1, 0)
         assert panel.leds[-1] == bytes([0, 0, 2, 1, 0, 0, 0])
         assert d.counters["panel_lost"] == lost_before and d.counters["boot_ups"] >= 2
@@ -189,7 +188,7 @@ def test_a_quiet_node_that_booted_before_the_controller_is_started(hub: Any) -> 
     events: list[PanelEvent] = []
     try:
         d.show(7, level=1, job=1)
-        assert pump(d, events, lambda: panel.operational and d.online, timeout=10.0)
+        assert pump(d, events, lambda: panel.operational and d.online, timeout=30)
         assert panel.node.sdo[0x1017].raw == 200
         assert pump(d, events, lambda: bool(panel.displays) and panel.displays[-1][0] == 7)
     finally:

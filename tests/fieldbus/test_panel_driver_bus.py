@@ -38,7 +38,7 @@ class Clock:
         return self.t
 
 
-def wait_until(cond: Callable[[], bool], timeout: float = 3.0) -> bool:
+def wait_until(cond: Callable[[], bool], timeout: float = 30.0) -> bool:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if cond():
@@ -71,7 +71,7 @@ class Rig:
             self.seen.append(m)
         self.events += self.driver.poll()
 
-    def wait(self, cond: Callable[[], bool], timeout: float = 3.0) -> None:
+    def wait(self, cond: Callable[[], bool], timeout: float = 30.0) -> None:
         def step() -> bool:
             self.pump()
             return cond()

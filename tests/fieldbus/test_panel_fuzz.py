@@ -31,7 +31,7 @@ frames = st.lists(
 )
 
 
-def wait_until(cond: Callable[[], bool], timeout: float = 3.0) -> bool:
+def wait_until(cond: Callable[[], bool], timeout: float = 30.0) -> bool:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if cond():

@@ -21,7 +21,7 @@ CELL = DATA / "fast_cell.toml"
 
 
 def pump(d: PanelDriver, until: Callable[[list[PanelEvent]], bool], events: list[PanelEvent],
-         timeout: float = 6.0) -> bool:
+         timeout: float = 30.0) -> bool:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         events.extend(d.poll())

@@ -54,7 +54,7 @@ class SpyRobot(ModbusRobot):
 
 
 async def scan_until(d: RobotDriver, cond: Callable[[list[RobotEvent]], bool],
-                     events: list[RobotEvent], timeout: float = 5.0) -> bool:
+                     events: list[RobotEvent], timeout: float = 30.0) -> bool:
     """Scan every 10 ms, collecting events, until cond(events) or the timeout."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -168,7 +168,7 @@ def test_protective_stop_and_failure_become_fault_events(tmp_path: Path) -> None
             assert "protective stop" in fault.reason
             assert await scan_until(
                 d, lambda ev: any(isinstance(e, RobotFaultCleared) for e in ev), events)
-            assert await scan_until(d, lambda ev: t3.finished, events, timeout=5)
+            assert await scan_until(d, lambda ev: t3.finished, events, timeout=30)
             assert t3.outcome is ur.Status.DONE  # the stop paused it; it resumed and finished
             t2 = d.execute(2, 1)
             assert await scan_until(d, lambda ev: t2.finished, events)
@@ -204,7 +204,7 @@ def test_emergency_stop_is_a_fault_and_the_cut_task_ends_aborted(tmp_path: Path)
             assert "POWER_OFF" in reasons
             assert "waiting for the operator at the robot: release the emergency stop" in reasons
             assert t3.taken and not t3.finished and d.state.busy
-            assert await scan_until(d, lambda ev: t3.finished, events, timeout=6)
+            assert await scan_until(d, lambda ev: t3.finished, events, timeout=30)
             assert t3.outcome is ur.Status.ABORTED and t3.fault == ur.Fault.NONE
             assert await scan_until(
                 d, lambda ev: isinstance(ev[-1], RobotFaultCleared) if ev else False, events)

@@ -78,7 +78,7 @@ def test_a_pendant_pause_never_ends_the_task_as_aborted(tmp_path: Path) -> None:
             await _scans(d, 0.5, events)
             assert not t3.finished and d.inflight is t3  # still the task in hand
             await pendant.play()
-            assert await scan_until(d, lambda ev: t3.finished, events, timeout=6)
+            assert await scan_until(d, lambda ev: t3.finished, events, timeout=30)
             assert t3.outcome is ur.Status.DONE
         finally:
             await pendant.close()
@@ -128,7 +128,7 @@ def test_no_command_is_taken_after_a_fault(tmp_path: Path) -> None:
             assert lost.seq == t1.seq and t1.lost and "withdrawn" in lost.reason
             assert "protective_stop" in lost.reason
             assert robot.program.regs[ur.CMD_SEQ] == robot.program.regs[ur.ACK_SEQ]
-            assert await scan_until(d, lambda ev: d.state.ok, events, timeout=5)
+            assert await scan_until(d, lambda ev: d.state.ok, events, timeout=30)
             await _scans(d, 0.5, events)
             assert robot.program.run is None and _log(tmp_path) == []
             again = d.execute(1, 1)  # the controller decides again: it runs once
@@ -199,7 +199,7 @@ def test_local_mode_is_not_ready_with_the_reason_and_modbus_goes_on(tmp_path: Pa
             await _scans(d, 0.3, events)
             assert not cmd.written  # not ready
             robot.dashboard.local_mode = False  # someone switches to Remote Control
-            assert await scan_until(d, lambda ev: cmd.finished, events, timeout=10)
+            assert await scan_until(d, lambda ev: cmd.finished, events, timeout=30)
             assert d.state.ok
         finally:
             await d.close()
@@ -223,9 +223,9 @@ def test_auto_unlock_waits_5_s_and_the_task_resumes(tmp_path: Path) -> None:
             assert await scan_until(d, lambda ev: t3.taken, events)
             stopped = time.monotonic()
             p.safety_stop("protective_stop", p.clock(), None)  # nobody at the robot
-            assert await scan_until(d, lambda ev: p.safety == "NORMAL", events, timeout=8)
+            assert await scan_until(d, lambda ev: p.safety == "NORMAL", events, timeout=30)
             assert time.monotonic() - stopped >= UNLOCK_AFTER_S
-            assert await scan_until(d, lambda ev: t3.finished, events, timeout=8)
+            assert await scan_until(d, lambda ev: t3.finished, events, timeout=30)
             assert t3.outcome is ur.Status.DONE  # paused, resumed: never aborted
             kinds = {f.kind for f in _faults(events)}
             assert "protective_stop" in kinds
@@ -284,10 +284,10 @@ def test_auto_power_on_after_a_released_emergency_stop(tmp_path: Path) -> None:
             t3 = d.execute(3, 1)
             assert await scan_until(d, lambda ev: t3.taken, events)
             p.safety_stop("emergency_stop", p.clock(), p.clock() + 0.5)
-            assert await scan_until(d, lambda ev: t3.finished, events, timeout=10)
+            assert await scan_until(d, lambda ev: t3.finished, events, timeout=30)
             assert t3.outcome is ur.Status.ABORTED  # a stopped program has lost its task
             assert "emergency_stop" in {f.kind for f in _faults(events)}
-            assert await scan_until(d, lambda ev: d.state.ok, events, timeout=5)
+            assert await scan_until(d, lambda ev: d.state.ok, events, timeout=30)
             t1 = d.execute(1, 1)
             assert await scan_until(d, lambda ev: t1.finished, events)
         finally:

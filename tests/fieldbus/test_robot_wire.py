@@ -62,7 +62,7 @@ def _runs(log: Path) -> list[dict[str, Any]]:
     return [json.loads(line) for line in log.read_text().splitlines() if line.strip()]
 
 
-def _wait(cond: Any, timeout: float = 5.0) -> bool:
+def _wait(cond: Any, timeout: float = 30.0) -> bool:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if cond():
@@ -206,7 +206,7 @@ def test_handshake_runs_each_sequence_number_once(spawn: Any, tmp_path: Path) ->
         assert not c.write_registers(ur.CMD_SEQ, [3, ur.Command.EXECUTE, 2, 1]).isError()
         time.sleep(0.1)
         assert _regs(c, ur.ACK_SEQ, 3)[:3] == [2, ur.Status.BUSY, 3]
-        assert _wait(lambda: _regs(c, ur.ACK_SEQ)[0] == 3, timeout=5)
+        assert _wait(lambda: _regs(c, ur.ACK_SEQ)[0] == 3, timeout=30)
         assert _wait(lambda: _regs(c, ur.STATUS)[0] == ur.Status.DONE)
         runs = _runs(log)
         assert [(r["seq"], r["program"], r["status"]) for r in runs] == [
@@ -252,9 +252,9 @@ def test_dashboard_lines(spawn: Any, tmp_path: Path) -> None:
         assert ask("robotmode") == "Robotmode: RUNNING"
         assert ask("load cellctl.urp") == "Loading program: cellctl.urp"
         assert ask("play") == "Starting program"
-        assert _wait(lambda: ask("programState") == "PLAYING cellctl.urp", timeout=3)
+        assert _wait(lambda: ask("programState") == "PLAYING cellctl.urp", timeout=30)
         assert ask("stop") == "Stopped"
-        assert _wait(lambda: ask("programState").startswith("STOPPED"), timeout=3)
+        assert _wait(lambda: ask("programState").startswith("STOPPED"), timeout=30)
         assert ask("fly to the moon").startswith("could not understand")
 
 

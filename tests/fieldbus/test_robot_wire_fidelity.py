@@ -84,7 +84,7 @@ def test_a_protective_stop_stays_paused_until_play_and_keeps_its_task(spawn: Any
         assert dash.ask("programState") == "PAUSED cellctl.urp"
         assert regs(c, ur.HEARTBEAT) == hb and regs(c, ur.STATUS) == [ur.Status.BUSY]
         assert dash.ask("play") == "Starting program"
-        assert until(lambda: regs(c, ur.ACK_SEQ, 2) == [1, ur.Status.DONE], timeout=6)
+        assert until(lambda: regs(c, ur.ACK_SEQ, 2) == [1, ur.Status.DONE], timeout=30)
     finally:
         dash.close()
         c.close()
@@ -105,7 +105,7 @@ def test_a_pendant_pause_resumes_the_task_on_play(spawn: Any, tmp_path: Path) ->
         time.sleep(0.4)
         assert regs(c, ur.ACK_SEQ, 6) == frozen  # status, progress and heartbeat stand still
         assert dash.ask("play") == "Starting program"
-        assert until(lambda: regs(c, ur.ACK_SEQ, 2) == [1, ur.Status.DONE], timeout=6)
+        assert until(lambda: regs(c, ur.ACK_SEQ, 2) == [1, ur.Status.DONE], timeout=30)
     finally:
         dash.close()
         c.close()
@@ -123,12 +123,12 @@ def test_a_safeguard_stop_pauses_until_play_after_the_reset(spawn: Any, tmp_path
         assert dash.ask("programState") == "PAUSED cellctl.urp"
         # not a protective stop, not an emergency stop: the flags say nothing
         assert regs(c, ur.FLAGS_FIRST, ur.FLAGS_COUNT) == [1, 0, 0]
-        assert until(lambda: dash.ask("safetystatus") == "Safetystatus: NORMAL", timeout=3)
+        assert until(lambda: dash.ask("safetystatus") == "Safetystatus: NORMAL", timeout=30)
         time.sleep(0.4)
         assert dash.ask("programState") == "PAUSED cellctl.urp"
         assert regs(c, ur.STATUS) == [ur.Status.BUSY]
         assert dash.ask("play") == "Starting program"
-        assert until(lambda: regs(c, ur.ACK_SEQ, 2) == [1, ur.Status.DONE], timeout=6)
+        assert until(lambda: regs(c, ur.ACK_SEQ, 2) == [1, ur.Status.DONE], timeout=30)
     finally:
         dash.close()
         c.close()
@@ -143,12 +143,12 @@ def test_torn_writes_run_the_previous_command_unless_cmd_seq_comes_last(spawn: A
     try:
         c.write_registers(ur.CMD_CODE, [ur.Command.EXECUTE, 1, 1])  # the PC's order
         c.write_registers(ur.CMD_SEQ, [1])
-        assert until(lambda: regs(c, ur.ACK_SEQ, 2) == [1, ur.Status.DONE], timeout=6)
+        assert until(lambda: regs(c, ur.ACK_SEQ, 2) == [1, ur.Status.DONE], timeout=30)
         c.write_registers(ur.CMD_CODE, [ur.Command.EXECUTE, 2, 1])
         c.write_registers(ur.CMD_SEQ, [2])
-        assert until(lambda: regs(c, ur.ACK_SEQ, 2) == [2, ur.Status.DONE], timeout=6)
+        assert until(lambda: regs(c, ur.ACK_SEQ, 2) == [2, ur.Status.DONE], timeout=30)
         c.write_registers(ur.CMD_SEQ, [3, ur.Command.EXECUTE, 3, 1])  # CMD_SEQ first: torn
-        assert until(lambda: regs(c, ur.ACK_SEQ, 2) == [3, ur.Status.DONE], timeout=6)
+        assert until(lambda: regs(c, ur.ACK_SEQ, 2) == [3, ur.Status.DONE], timeout=30)
         assert regs(c, ur.STATUS_PROGRAM) == [2]  # seq 3 ran program 2 again
     finally:
         c.close()

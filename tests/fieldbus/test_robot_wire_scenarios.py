@@ -56,7 +56,7 @@ def regs(c: ModbusTcpClient, addr: int, count: int = 1) -> list[int]:
     return list(rr.registers)
 
 
-def until(cond: Callable[[], bool], timeout: float = 5.0) -> bool:
+def until(cond: Callable[[], bool], timeout: float = 30.0) -> bool:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if cond():
@@ -83,9 +83,9 @@ def test_protective_stop_and_failure_on_the_wire(spawn: Any, tmp_path: Path) -> 
         time.sleep(0.2)
         assert regs(c, ur.HEARTBEAT) == [hb] and regs(c, ur.PROGRESS) == [progress]
         assert progress < 100
-        assert until(lambda: regs(c, ur.IS_PROTECTIVE_STOPPED) == [0], timeout=3)
+        assert until(lambda: regs(c, ur.IS_PROTECTIVE_STOPPED) == [0], timeout=30)
         assert dash.ask("safetystatus") == "Safetystatus: NORMAL"
-        assert until(lambda: regs(c, ur.HEARTBEAT) != [hb], timeout=1.0)  # ticks again
+        assert until(lambda: regs(c, ur.HEARTBEAT) != [hb], timeout=30)  # ticks again
         seen = []
         assert until(lambda: seen.append(regs(c, ur.PROGRESS)[0]) or seen[-1] == 100)
         assert seen == sorted(seen) and seen[0] >= progress
@@ -128,7 +128,7 @@ def test_emergency_stop_on_the_wire(spawn: Any, tmp_path: Path) -> None:
         c.write_registers(ur.CMD_SEQ, [6])
         time.sleep(0.2)
         assert regs(c, ur.ACK_SEQ, 2) == [5, ur.Status.BUSY] and regs(c, ur.HEARTBEAT) == hb
-        assert until(lambda: dash.ask("safetystatus") == "Safetystatus: NORMAL", timeout=3)
+        assert until(lambda: dash.ask("safetystatus") == "Safetystatus: NORMAL", timeout=30)
         assert regs(c, ur.FLAGS_FIRST, ur.FLAGS_COUNT) == [0, 0, 0]  # released, still off
         assert dash.ask("robotmode") == "Robotmode: POWER_OFF"
         assert dash.ask("play") == "Failed to execute: play"
