@@ -99,6 +99,39 @@ def test_aggregate_pairs_against_off(records):
             assert s["slower"] <= g["shifts"]
 
 
+def _hand_record(index: int, bound: float, order_bound: float, off: float, fill: float
+                 ) -> dict:
+    run = {"fault": None, "idle_human": 0.0, "idle_robot": 0.0, "quality": None}
+    return {"kind": "cell", "family": "slow", "index": index, "bound": bound,
+            "order_bound": order_bound,
+            "runs": {"off": {**run, "makespan": off}, "fill": {**run, "makespan": fill}}}
+
+
+def test_aggregate_hand_worked():
+    """Three paired shifts worked by hand. Gaps off - bound: 20, 10, 0 (sum 30); to the
+    order bound: 10, 5, 0 (sum 15). fill vs off: -12, -3, +1 s, so it gains 14 s: it closes
+    14/30 = 0.4667 of the gap, 14/15 = 0.9333 of the order gap, is slower on one shift, by
+    1/100 = 1 % (within DESIGN §9's 2 %), and misses the 50 % target on this group."""
+    from cellctl.runtime.study_report import verdict
+
+    recs = [_hand_record(0, 100.0, 110.0, 120.0, 108.0),
+            _hand_record(1, 90.0, 95.0, 100.0, 97.0),
+            _hand_record(2, 100.0, 100.0, 100.0, 101.0)]
+    g = aggregate(reversed(recs), ["off", "fill"])["cell/slow"]  # records in any order
+    assert g["shifts"] == 3 and g["baseline_faults"] == 0
+    assert g["gap_s"]["mean"] == pytest.approx(10.0)
+    fill = g["policies"]["fill"]
+    assert fill["diff_s"]["mean"] == pytest.approx(-14.0 / 3, abs=1e-4)
+    assert fill["diff_s"]["p50"] == pytest.approx(-3.0)
+    assert fill["closed"] == pytest.approx(0.4667, abs=1e-4)
+    assert fill["closed_order"] == pytest.approx(0.9333, abs=1e-4)
+    assert fill["slower"] == 1 and fill["slower_2pct"] == 0
+    assert fill["worst_pct"] == pytest.approx(1.0)
+    assert fill["makespan_s"]["mean"] == pytest.approx((108 + 97 + 101) / 3, abs=1e-4)
+    assert verdict({"cell/slow": g}, "fill") == {"policy": "fill", "meets_target": False,
+                                                 "misses": ["cell/slow"]}
+
+
 def _cli(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-m", "cellctl", "study", *args],
                           capture_output=True, text=True, timeout=300, cwd=ROOT)
