@@ -106,14 +106,16 @@ def test_unreachable_wrong_greeting_silent_and_never_playing() -> None:
                 await DashboardClient("127.0.0.1", dead_port, timeout=0.5).program_state()
             for h in (greets_wrongly, silent, never_plays):
                 with_port.append(await fake_server(h))
-            c = DashboardClient("127.0.0.1", port_of(with_port[0]), timeout=0.5)
+            # the timeouts: a hang guard where the server answers, the thing under test where
+            # it stays silent
+            c = DashboardClient("127.0.0.1", port_of(with_port[0]), timeout=30)
             with pytest.raises(DashboardError, match="unexpected Dashboard greeting"):
                 await c.program_state()
             c = DashboardClient("127.0.0.1", port_of(with_port[1]), timeout=0.3)
             with pytest.raises(DashboardError, match="'programState' failed"):
                 await c.program_state()
             await c.close()
-            c = DashboardClient("127.0.0.1", port_of(with_port[2]), timeout=0.5)
+            c = DashboardClient("127.0.0.1", port_of(with_port[2]), timeout=30)
             with pytest.raises(DashboardError, match="not PLAYING after play"):
                 await c.ensure_playing(wait_s=0.3)
             with pytest.raises(DashboardError, match="cannot stop"):
