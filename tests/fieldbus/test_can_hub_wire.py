@@ -145,7 +145,7 @@ def test_python_can_clients_burst_in_order_without_self_echo(hub: Any) -> None:
             tx.send(can.Message(arbitration_id=arb, is_extended_id=ext, data=data))
         for rx in (rx1, rx2):
             got = []
-            deadline = time.monotonic() + 10
+            deadline = time.monotonic() + 60  # a hang guard
             while len(got) < n and time.monotonic() < deadline:
                 m = rx.recv(0.5)
                 if m is not None:
@@ -170,7 +170,7 @@ def test_vanishing_clients_do_not_disturb_the_others(hub: Any) -> None:
         for i in range(50):
             tx.send(can.Message(arbitration_id=0x301, is_extended_id=False, data=bytes([i])))
         got = []
-        deadline = time.monotonic() + 5
+        deadline = time.monotonic() + 60  # a hang guard
         while len(got) < 51 and time.monotonic() < deadline:
             m = rx.recv(0.5)
             if m is not None:

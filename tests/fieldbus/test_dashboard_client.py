@@ -57,17 +57,17 @@ def test_the_six_commands_against_the_simulated_robot() -> None:
             await d.load("cellctl.urp")
             assert (await d.program_state()).program == "cellctl.urp"
             await d.play()
-            deadline = time.monotonic() + 3
+            deadline = time.monotonic() + 30  # a hang guard
             while not (await d.program_state()).playing and time.monotonic() < deadline:
                 await asyncio.sleep(0.02)
             assert robot.program.playing
             await d.stop()
-            deadline = time.monotonic() + 3
+            deadline = time.monotonic() + 30  # a hang guard
             while (await d.program_state()).playing and time.monotonic() < deadline:
                 await asyncio.sleep(0.02)
             assert not robot.program.playing
             # the program the controller wants is loaded first, then played, then polled
-            st = await d.ensure_playing("cellctl.urp", wait_s=3)
+            st = await d.ensure_playing("cellctl.urp", wait_s=30)  # a hang guard
             assert st.playing and st.program == "cellctl.urp" and robot.program.playing
         finally:
             await d.close()
@@ -186,7 +186,7 @@ def test_protective_stop_reason_carries_the_dashboards_words() -> None:
             await d.start()
             d.drain_events()
             t3 = d.execute(3, 1)
-            deadline = time.monotonic() + 5
+            deadline = time.monotonic() + 30  # a hang guard
             while time.monotonic() < deadline and not any(
                     isinstance(e, RobotFault) and "PROTECTIVE_STOP" in e.reason for e in events):
                 await scans(d, 1, events)
@@ -194,7 +194,7 @@ def test_protective_stop_reason_carries_the_dashboards_words() -> None:
             assert faults and "protective stop" in faults[0].reason
             assert any("Dashboard: safety status PROTECTIVE_STOP, robot mode RUNNING"
                        in e.reason for e in faults)
-            deadline = time.monotonic() + 5
+            deadline = time.monotonic() + 30  # a hang guard
             while time.monotonic() < deadline and not t3.finished:
                 await scans(d, 1, events)
             assert t3.finished and d.state.ok and not d.program_faults

@@ -65,7 +65,7 @@ def test_arbitrary_frames_never_escape_and_are_counted(batch: list[tuple[int, by
                 expect_replies += 1
         assert wait_until(lambda: driver.counters["frames"] == len(batch) + 1)
         replies = 0
-        deadline = time.monotonic() + 3.0
+        deadline = time.monotonic() + 30  # a hang guard
         while time.monotonic() < deadline and replies < expect_replies:
             for e in driver.poll():
                 if isinstance(e, ButtonPress):

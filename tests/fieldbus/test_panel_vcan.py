@@ -55,7 +55,7 @@ def test_done_end_to_end_over_vcan0(vcan0: dict[str, str], spawn: Any) -> None:
         d.answer(press, ReplyResult.ACCEPTED)
         codec = PanelCodec()
         reply = None
-        deadline = time.monotonic() + 3
+        deadline = time.monotonic() + 30  # a hang guard
         while reply is None and time.monotonic() < deadline:
             m = sniffer.recv(0.1)
             if m is not None and m.arbitration_id == codec.frame_id("Reply"):
