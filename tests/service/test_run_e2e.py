@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import json
 import sys
+import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -230,8 +232,12 @@ def test_run_stays_up_after_the_shift_until_sigterm(tmp_path: Path) -> None:
         try:
             wait_journal(journal, lambda rs: any(r["kind"] == "shift_ended" for r in rs),
                          timeout=180, proc=p)
-            mark = (tmp_path / "sim-panel.log").stat().st_size
-            time.sleep(1.5)  # > the panel's heartbeat timeout: still up, still beating
+            # still up and still beating after the shift: heartbeats heard on the hub for
+            # longer than the panel's consumer timeout (1 s). How regular they are under load
+            # is bench's figure, so the count and the span are checked, not the gaps.
+            ended = time.time()
+            beats = _controller_beats(ports["hub"], lambda b: len(b) >= 5 and b[-1] - ended > 1.5)
+            assert len(beats) >= 5 and beats[-1] - ended > 1.5, beats
             assert p.poll() is None
             assert "shift complete" in log.read_text()
             p.send_signal(signal.SIGTERM)
@@ -241,5 +247,21 @@ def test_run_stays_up_after_the_shift_until_sigterm(tmp_path: Path) -> None:
                 p.kill()
                 p.wait(10)
             p.stdout.close()
-        after = (tmp_path / "sim-panel.log").read_bytes()[mark:].decode(errors="replace")
-    assert "controller silent" not in after  # after the shift the panel still hears it
+
+
+def _controller_beats(hub_port: int, enough: Callable[[list[float]], bool]) -> list[float]:
+    """The hub's stamps of the controller's heartbeats (0x701) heard from now until
+    `enough(stamps)`, through python-can's socketcand client (60 s: a hang guard)."""
+    import can
+
+    bus = can.Bus(interface="socketcand", host="127.0.0.1", port=hub_port, channel="can0")
+    beats: list[float] = []
+    try:
+        end = time.monotonic() + 60
+        while not enough(beats) and time.monotonic() < end:
+            m = bus.recv(0.1)
+            if m is not None and m.arbitration_id == 0x701:
+                beats.append(m.timestamp)
+    finally:
+        bus.shutdown()
+    return beats
