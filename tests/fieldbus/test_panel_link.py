@@ -122,7 +122,25 @@ def test_full_transmit_queue_is_reported_once_not_a_reconnect_loop() -> None:
     assert not is_tx_full(BrokenPipeError(32, "Broken pipe"))
 
 
-def test_a_spinning_transport_is_dropped_and_reopened_with_backoff() -> None:
+class _FullShareTime:
+    """panel_link's view of `time` on an idle machine: a thread that runs, runs all of its
+    wall time (thread_time = monotonic). On a loaded machine a spinning recv gets only its
+    share of a core, and the driver's CPU-share test (SPIN_CPU_SHARE) cannot tell it from
+    a blocked one: that is the driver's limit, not what this test is about."""
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(time, name)
+
+    @staticmethod
+    def thread_time() -> float:
+        return time.monotonic()
+
+
+def test_a_spinning_transport_is_dropped_and_reopened_with_backoff(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    import drivers.panel_link as panel_link
+
+    monkeypatch.setattr(panel_link, "time", _FullShareTime())
     opened: list[float] = []
 
     def factory() -> can.BusABC:
