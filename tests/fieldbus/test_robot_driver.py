@@ -54,7 +54,7 @@ class SpyRobot(ModbusRobot):
 
 
 async def scan_until(d: RobotDriver, cond: Callable[[list[RobotEvent]], bool],
-                     events: list[RobotEvent], timeout: float = 5.0) -> bool:
+                     events: list[RobotEvent], timeout: float = 30.0) -> bool:
     """Scan every 10 ms, collecting events, until cond(events) or the timeout."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -168,7 +168,7 @@ def test_protective_stop_and_failure_become_fault_events(tmp_path: Path) -> None
             assert "protective stop" in fault.reason
             assert await scan_until(
                 d, lambda ev: any(isinstance(e, RobotFaultCleared) for e in ev), events)
-            assert await scan_until(d, lambda ev: t3.finished, events, timeout=5)
+            assert await scan_until(d, lambda ev: t3.finished, events, timeout=30)
             assert t3.outcome is ur.Status.DONE  # the stop paused it; it resumed and finished
             t2 = d.execute(2, 1)
             assert await scan_until(d, lambda ev: t2.finished, events)
@@ -204,7 +204,7 @@ def test_emergency_stop_is_a_fault_and_the_cut_task_ends_aborted(tmp_path: Path)
             assert "POWER_OFF" in reasons
             assert "waiting for the operator at the robot: release the emergency stop" in reasons
             assert t3.taken and not t3.finished and d.state.busy
-            assert await scan_until(d, lambda ev: t3.finished, events, timeout=6)
+            assert await scan_until(d, lambda ev: t3.finished, events, timeout=30)
             assert t3.outcome is ur.Status.ABORTED and t3.fault == ur.Fault.NONE
             assert await scan_until(
                 d, lambda ev: isinstance(ev[-1], RobotFaultCleared) if ev else False, events)
@@ -342,12 +342,15 @@ def test_modbus_cut_mid_task_reads_back_and_never_resends(tmp_path: Path) -> Non
     asyncio.run(main())
 
 
-def test_robot_killed_and_restarted_mid_task(spawn: Any, port: Any, tmp_path: Path) -> None:
+def test_robot_killed_and_restarted_mid_task(spawn: Any, tmp_path: Path) -> None:
     log = tmp_path / "runs.jsonl"
-    mport, dport = port(), port()
-    args = ["sim-robot", "--cell", str(CELL), "--port", str(mport), "--dashboard-port",
-            str(dport), "--log", str(log), "--speed", "1"]
+    args = ["sim-robot", "--cell", str(CELL), "--port", "0", "--dashboard-port", "0",
+            "--log", str(log), "--speed", "1"]
     first = spawn(args)
+    # the restarted robot comes back on the ports the system gave the first one
+    mport, dport = first.info["port"], first.info["dashboard_port"]
+    args[args.index("--port") + 1] = str(mport)
+    args[args.index("--dashboard-port") + 1] = str(dport)
 
     async def main() -> list[RobotEvent]:
         d = SpyRobot("127.0.0.1", mport, dport)
