@@ -30,7 +30,9 @@ from drivers.panel_events import Counters
 DRIVER_KEYS = {"node_id", "heartbeat_timeout_ms", "controller_node", "sdo_setup"}
 PROBE_TIMEOUT_S = 0.2
 RECV_TIMEOUT_S = 0.05
-SPIN_CPU_SHARE = 0.5  # a recv that returned nothing but used this share of its wall time spins
+SPIN_CPU_SHARE = 0.1  # a recv that returned nothing but used this share of its wall time spins
+# (a blocked recv uses next to none; 0.1, not more, so a spinning reader on a loaded machine,
+# which gets a small share of a core, is still seen)
 SPINS_TO_DROP = 2
 REOPEN_FIRST_S = 0.25
 REOPEN_MAX_S = 4.0

@@ -251,8 +251,8 @@ class PanelNode:
         for t in list(self.network.periodic):
             if t.can_id == 0x700 + self.codec.node:
                 t.period = period_ms / 1000.0
-            if t.period > 0 and now >= t.due:
-                t.due = max(t.due + t.period, now)
+            if t.period > 0 and now >= t.due:  # on its grid; a late step restarts the grid
+                t.due = t.due + t.period if now < t.due + t.period else now + t.period
                 self.network.send_message(t.can_id, t.data)
         self._consume(now)
 

@@ -101,6 +101,6 @@ def test_heartbeat_period_follows_0x1017_and_a_late_step_sends_one_beat() -> Non
     before = len(out)
     node.step(4.555)  # 550 ms late: five beats were due
     assert out[before:] == [(0x715, b"\x7f")]
-    # then every 100 ms again (panel_node re-arms a late beat at `now`, so one more may
-    # follow at the next step: 10 or 11, never the five missed)
-    assert 10 <= beats(4.555, 5.555) <= 11
+    # then every 100 ms from the late beat (CiA 301: the next one a period after it, at
+    # 4.655 ... 5.555), never the five missed
+    assert beats(4.555, 5.555) == 10
