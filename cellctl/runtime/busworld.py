@@ -116,7 +116,8 @@ class BusWorld:
                     "level": level_number(self.level)})
             elif isinstance(p, PanelEmergency):  # logged, counted (driver), in the report
                 _log.warning("panel emergency", code=f"{p.code:#06x}", register=p.register,
-                             description=p.description, agent="human", level=self.level)
+                             description=p.description, agent="human",
+                             level=level_number(self.level))
                 self.records.append({"kind": "panel_emcy", "t": now, "code": p.code,
                                      "register": p.register, "data": bytes(p.data).hex(),
                                      "description": p.description})
@@ -188,7 +189,7 @@ class BusWorld:
         if op[0] == "execute" and c.task in self._adopted:
             self._adopted.discard(c.task)
             _log.info("robot task adopted, not written again", task=c.task, agent="robot",
-                      level=self.level)
+                      level=level_number(self.level))
             return
         self.robot.submit([op])
 

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from cellctl import logs
+from cellctl.core.levels import level_number
 from drivers import ur_registers as ur
 from drivers.robot_events import (
     CommandFinished,
@@ -82,7 +83,7 @@ def robot_world_events(e: Any, state: RobotState, track: RobotTrack, now: float,
     elif isinstance(e, CommandLost):
         records.append({"kind": "robot_lost", "t": now, "seq": e.seq, "reason": e.reason})
         _log.warning("robot command lost", reason=e.reason, agent="robot", task=track.task,
-                     level=level)
+                     level=level_number(level))
         if e.code == ur.Command.EXECUTE and (track.task is None
                                              or track.task != track.lost):
             _lost(track, track.task, e.reason, state.ok, emit)  # redone after homing
@@ -91,7 +92,7 @@ def robot_world_events(e: Any, state: RobotState, track: RobotTrack, now: float,
                                             else "stop")
         records.append({"kind": "robot_fault", "t": now, "fault": kind, "reason": e.reason})
         _log.warning("robot fault", fault=kind, reason=e.reason, agent="robot",
-                     task=track.task, level=level)
+                     task=track.task, level=level_number(level))
         # an emergency stop (or a stopped program) loses the task in hand; every other
         # stop holds it: it goes on when the stop clears (paused, not stopped)
         if kind not in ("emergency_stop", "program_stopped"):

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from cellctl import logs
+from cellctl.core.levels import level_number
 from cellctl.core.model import Agent, Cell, JobQualityState, Plan
 from cellctl.core.monitoring.monitor import HumanMonitor
 from cellctl.core.scheduler import execution as ex_
@@ -203,7 +204,7 @@ class ScanRunner:
         self._stop_step()
         if ROBOT_TIMER in image.timers:
             _log.warning("robot task timeout", job=self.cellchart.job,
-                         level=self._level(), task=self.robot.task, agent="robot")
+                         level=level_number(self._level()), task=self.robot.task, agent="robot")
             self.robot.timeout()
         notes = self._carry + self._take(self.human) + self._take(self.robot)
         self._carry = []
@@ -348,7 +349,7 @@ class ScanRunner:
         if self.stopping is None:
             self.stopping = mode if mode in ("finish", "abort") else "finish"
             _log.info("stopping", mode=self.stopping, job=self.cellchart.job,
-                      level=self._level(), task=self.robot.task, agent="robot")
+                      level=level_number(self._level()), task=self.robot.task, agent="robot")
 
     def _stop_step(self) -> None:
         if self.stopping is None or self.stopped:
