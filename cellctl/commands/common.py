@@ -34,13 +34,12 @@ def fail_input(message: str, error: InputFileError | None = None) -> NoReturn:
     if _json_error is not None:
         lines = message.splitlines()
         out = {**_json_error, "status": "error"}
-        if "reason" in out:  # a plan's JSON says why in "reason", and has no other key (§6)
+        out["error"] = lines[0]  # every command's bad input says it here (§6), a plan's too
+        if "reason" in out:  # a plan's JSON also says why in its own key, "reason"
             out["reason"] = "; ".join(lines)
-        else:
-            out["error"] = lines[0]
-            if error is not None:
-                out["problems"] = [{"file": error.path, "key": p.key, "message": p.message}
-                                   for p in error.problems]
+        elif error is not None:
+            out["problems"] = [{"file": error.path, "key": p.key, "message": p.message}
+                               for p in error.problems]
         print_json(out)
     sys.exit(2)
 

@@ -108,12 +108,13 @@ def test_bad_input_under_json_is_json_too(tmp_path: Path) -> None:
     assert d["valid"] is False and d["status"] == "error"
     assert d["problems"] and all(set(p) == {"file", "key", "message"} for p in d["problems"])
     assert all(p["file"] == str(bad) for p in d["problems"])
-    # a plan's error has exactly the plan's keys (DESIGN §6), the why in "reason"
+    # a plan's error has the plan's keys (DESIGN §6), the why in "reason" and, as every
+    # command's bad input, in "error"
     r = run("plan", str(bad), "--job", "J1", "--json")
     assert r.returncode == 2
     d = json.loads(r.stdout)
-    assert set(d) == KEYS | {"reason"} and d["status"] == "error"
-    assert str(bad) in d["reason"]
+    assert set(d) == KEYS | {"reason", "error"} and d["status"] == "error"
+    assert str(bad) in d["reason"] and d["error"] and d["error"] in d["reason"]
     r = run("plan", str(PAPER), "--job", "J9", "--json")
     assert r.returncode == 2
     d = json.loads(r.stdout)
