@@ -50,6 +50,8 @@ class ExactResult:
     objective: float | None
     proven: bool  # False: the deadline came first; groups is then None
     lower_bound: float  # f0(empty): a lower bound on the optimum whenever it was computed
+    ideals: tuple[list[int], dict[int, int]] | None = None  # ideals.ideals' answer, if it had one
+    job: Job | None = None  # the instance as bit masks, with them
 
 
 def solve_exact(inst: Instance, upper: float | None, deadline: float) -> ExactResult:
@@ -93,7 +95,7 @@ def solve_exact(inst: Instance, upper: float | None, deadline: float) -> ExactRe
     prices = Prices.make(job, (0.0,) * len(job.average), (0.0,) * len(job.summed))
     back = backward(job, order, avail, deadline, prices)
     if back is None:
-        return ExactResult(None, None, False, 0.0)
+        return ExactResult(None, None, False, 0.0, found, job)
     f0, choices = back
     lower = f0[0]
     dive = _dive(job, f0, choices, pareto)
@@ -108,13 +110,13 @@ def solve_exact(inst: Instance, upper: float | None, deadline: float) -> ExactRe
     # worth the time, and the time left goes to the MILP
     big = sum(1 << a.bit_count() for a in avail.values()) > FORWARD_MAX_CHOICES
     if big and (any(mu) or any(lam)):
-        return ExactResult(None, None, False, lower)
+        return ExactResult(None, None, False, lower, found, job)
     if any(mu) or any(lam):
         priced = Prices.make(job, mu, lam)
         t_pass = time.perf_counter()
         back = backward(job, order, avail, deadline, priced)
         if back is None:
-            return ExactResult(None, None, False, lower)
+            return ExactResult(None, None, False, lower, found, job)
         now = time.perf_counter()
         best = Dual(priced, *back)
         if best.bound > lower:  # else the dual's peak is nearer the metric-free prices than
@@ -148,17 +150,17 @@ def solve_exact(inst: Instance, upper: float | None, deadline: float) -> ExactRe
         if bound >= upper or step > 8:  # far above f0: the last pass, up to the known plan
             bound = upper
         elif step > last_step:
-            return ExactResult(None, None, False, lower)
+            return ExactResult(None, None, False, lower, found, job)
         step *= 2
         best = _forward(job, order, f0, choices, psplits, mincost, bound, deadline, prices)
         if best is _TIMEOUT:
-            return ExactResult(None, None, False, lower)
+            return ExactResult(None, None, False, lower, found, job)
         if best is not None:
-            return ExactResult(_groups(job, best[2]), best[0], True, lower)
+            return ExactResult(_groups(job, best[2]), best[0], True, lower, found, job)
         if bound == upper:
             break
     # nothing at or below `upper`: infeasible (or the plan behind `upper` was not valid)
-    return ExactResult(None, None, upper == float("inf"), lower)
+    return ExactResult(None, None, upper == float("inf"), lower, found, job)
 
 
 _TIMEOUT = object()

@@ -214,7 +214,7 @@ def subsets(abits: np.ndarray) -> np.ndarray:
     return subs[:, 1:]
 
 
-class _Table:
+class Table:
     """mask -> value for a fixed set of masks: a dense table on small jobs, else a sorted one
     (searchsorted costs ~0.5 s a pass on 4 M level choices; the table's gather ~20 ms)."""
 
@@ -235,23 +235,44 @@ class _Table:
 
 
 def backward(job: Job, order: list[int], avail: dict[int, int], deadline: float,
-              prices: Prices) -> tuple[dict[int, float], Choices] | None:
+             prices: Prices) -> tuple[dict[int, float], Choices] | None:
     """f0 over every ideal, a layer of equally many finished tasks at a time, with numpy."""
+    anti = antichains(job, order)
+    g = Table(anti, level_costs(job, anti, prices), len(job.tasks))
+    if time.perf_counter() > deadline:
+        return None
+    choices = Choices()
+    f0 = shortest(job, order, avail, g, deadline, choices)
+    if f0 is None:
+        return None
+    return dict(zip(order, f0.get(np.array(order, dtype=np.int64)).tolist(), strict=True)), \
+        choices
+
+
+def antichains(job: Job, order: list[int]) -> np.ndarray:
+    """Every antichain (a possible level): the set of maximal tasks of exactly one ideal."""
     n = len(job.tasks)
     succ = np.zeros(n, dtype=np.int64)
     for k, p in enumerate(job.pred):
         for j in bits(p):
             succ[j.bit_length() - 1] |= 1 << k
     ideal_arr = np.array(order, dtype=np.int64)
-    # every antichain is the set of maximal tasks of exactly one ideal
     inside = (ideal_arr[:, None] >> np.arange(n, dtype=np.int64)) & 1
     maximal = inside.astype(bool) & ((succ[None, :] & ideal_arr[:, None]) == 0)
-    anti_arr = (maximal * (np.int64(1) << np.arange(n, dtype=np.int64))).sum(axis=1)
-    g = _Table(anti_arr, level_costs(job, anti_arr, prices), n)
-    if time.perf_counter() > deadline:
-        return None
-    f0 = _Table(ideal_arr, np.zeros(len(ideal_arr)), n)
-    choices = Choices()
+    return (maximal * (np.int64(1) << np.arange(n, dtype=np.int64))).sum(axis=1)
+
+
+def shortest(job: Job, order: list[int], avail: dict[int, int], g: Table, deadline: float,
+             choices: Choices | None = None, best: dict[int, int] | None = None
+             ) -> Table | None:
+    """The least sum of g over the levels from every ideal to the end (None at `deadline`).
+
+    Fills `choices` with every ideal's levels and their values to the end, or `best` with the
+    first level of a least path from each ideal (the first of equal ones in mask order).
+    """
+    n = len(job.tasks)
+    ideal_arr = np.array(order, dtype=np.int64)
+    f0 = Table(ideal_arr, np.zeros(len(ideal_arr)), n)
     layers: dict[tuple[int, int], list[int]] = {}
     for d in order:
         if d != job.full:
@@ -264,9 +285,13 @@ def backward(job: Job, order: list[int], avail: dict[int, int], deadline: float,
         subs = subsets(bit_rows(np.array([avail[d] for d in ds], dtype=np.int64), n, key[1]))
         vals = g.get(subs) + f0.get(subs | dd[:, None])  # one row per ideal, one column per level
         f0.vals[f0.pos(dd)] = vals.min(axis=1)
-        for i, d in enumerate(ds):
-            choices.raw[d] = (vals[i], subs[i])
-    return dict(zip(order, f0.get(ideal_arr).tolist(), strict=True)), choices
+        if choices is not None:
+            for i, d in enumerate(ds):
+                choices.raw[d] = (vals[i], subs[i])
+        if best is not None:
+            first = subs[np.arange(len(ds)), vals.argmin(axis=1)].tolist()
+            best.update(zip(ds, first, strict=True))
+    return f0
 
 
 def bits(x: int) -> Iterator[int]:

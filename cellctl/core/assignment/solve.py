@@ -35,9 +35,9 @@ from cellctl.core.assignment.formulation import (
 )
 from cellctl.core.assignment.instance import Instance, build_instance
 from cellctl.core.assignment.loads import load_bound
+from cellctl.core.assignment.polish import as_start, polish
 from cellctl.core.assignment.reason import infeasibility_reason
 from cellctl.core.assignment.start import start_plan
-from cellctl.core.assignment.window import improve_by_windows
 from cellctl.core.model import (
     Agent,
     Cell,
@@ -60,7 +60,8 @@ WINDOWS_MIN_TASKS = 25  # from here on the windows (window.py) get a share of th
 WINDOWS_SHARE = 0.35  # measured on the 40-task family: gaps 1.4-3.3 % -> 0.6-2.0 %
 _MILP_ROOT_S = 0.9  # CBC gets at least this when the windows run ...
 _MIN_WINDOWS_S = 0.2  # ... and they at least this
-LOADS_SHARE = 0.15  # of the time left after the start, at most, for loads.py's bound
+POLISH_SHARE = 0.5  # of the time left after the start, at most, for polishing it (polish.py)
+LOADS_SHARE = 0.15  # of the time left before the MILP, kept for loads.py's bound after it
 _BUILD_S_PER_VAR = 1.5e-4  # measured ~1e-4 s per level variable (python-mip), with margin
 
 
@@ -98,6 +99,7 @@ def solve_instance(inst: Instance, *, solver: str = "cbc", time_limit_s: float =
     t0 = time.perf_counter()
     deadline = t0 + time_limit_s
     start = None
+    ex = None
     lower = 0.0  # a lower bound on the objective from the exact search, when it ran
     if warm_start and formulation == "strong":
         # the exact search first, bounded by the greedy plan: on the jobs it suits it proves
@@ -111,9 +113,13 @@ def solve_instance(inst: Instance, *, solver: str = "cbc", time_limit_s: float =
             lower = ex.lower_bound
         start = start_plan(inst, max_levels(inst),
                            budget_s=min(0.3, 0.15 * (deadline - time.perf_counter())))
-        if start is not None and loads:
-            lower = max(lower, load_bound(inst, _objective_of(inst, start), time.perf_counter()
-                                          + LOADS_SHARE * (deadline - time.perf_counter())))
+        if start is not None and ex is not None and ex.ideals is not None:
+            polished = as_start(inst, polish(
+                inst, _groups(inst, start),
+                time.perf_counter() + POLISH_SHARE * (deadline - time.perf_counter()),
+                ex.ideals, ex.job))
+            if polished is not None:
+                start = polished
         if start is not None and (deadline - time.perf_counter()
                                   < build_estimate_s(inst) + _MIN_SOLVE_S):
             quick = _start_only(inst, start, solver, t0, lower)
@@ -126,7 +132,11 @@ def solve_instance(inst: Instance, *, solver: str = "cbc", time_limit_s: float =
             quick = _start_only(inst, start, solver, t0, lower)
             if quick is not None:
                 return quick
-    remaining = max(_MIN_SOLVE_S, deadline - time.perf_counter() - _READBACK_S)
+    loads = loads and warm_start and formulation == "strong"
+    # loads.py's bound only serves the gap of a plan the MILP does not prove: its time is kept
+    # for after the MILP, which gets the rest
+    reserve = LOADS_SHARE * (deadline - time.perf_counter()) if loads else 0.0
+    remaining = max(_MIN_SOLVE_S, deadline - time.perf_counter() - _READBACK_S - reserve)
     windows = windows and formulation == "strong" and len(inst.tasks) >= WINDOWS_MIN_TASKS
     if windows:  # the windows' share of the time comes after CBC's, which keeps enough for
         # its root node: its bound there is the gap's (measured ~0.5-0.8 s on 40 tasks, loaded)
@@ -161,9 +171,8 @@ def solve_instance(inst: Instance, *, solver: str = "cbc", time_limit_s: float =
                     reason=f"solver ended with status {status.name} and no valid plan")
     (plan_levels, objective, metrics), chosen = min(plans, key=lambda e: e[0][1])
     if windows and not opt:
-        better = evaluate(inst, improve_by_windows(inst, _groups(inst, chosen),
-                                                   deadline - _READBACK_S,
-                                                   lambda w, g: evaluate(w, g)[1]))
+        better = evaluate(inst, polish(inst, _groups(inst, chosen),
+                                       deadline - _READBACK_S - reserve))
         if within_bounds(better[2]) and better[1] < objective:
             plan_levels, objective, metrics = better
         elapsed = time.perf_counter() - t0
@@ -176,6 +185,9 @@ def solve_instance(inst: Instance, *, solver: str = "cbc", time_limit_s: float =
             plan_levels, objective, metrics = better
         elapsed = time.perf_counter() - t0
     gap = 0.0
+    if not opt and loads:
+        lower = max(lower, load_bound(inst, objective, deadline - _READBACK_S))
+        elapsed = time.perf_counter() - t0
     if not opt:
         bound = f.model.objective_bound  # CBC says 1.8e308 when it has proven nothing yet
         if bound is None or not math.isfinite(bound) or bound > objective + _EPS:

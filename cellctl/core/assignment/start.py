@@ -31,7 +31,7 @@ def start_plan(inst: Instance, levels: int, budget_s: float = 0.0
         sol = merge_unlinked(inst, improve(inst, sol, budget_s, restarts=SEARCH_RESTARTS))
         if max(lv for _, lv in sol.values()) <= levels:
             greedy = {(a, i, lv) for i, (a, lv) in sol.items()}
-    return _order_identical(inst, greedy)
+    return order_identical(inst, greedy)
 
 
 def _greedy(inst: Instance, levels: int) -> set[tuple[Agent, str, int]] | None:
@@ -75,7 +75,7 @@ def _greedy(inst: Instance, levels: int) -> set[tuple[Agent, str, int]] | None:
     return chosen
 
 
-def _order_identical(inst: Instance, chosen: set[tuple[Agent, str, int]]
+def order_identical(inst: Instance, chosen: set[tuple[Agent, str, int]]
                      ) -> set[tuple[Agent, str, int]]:
     """Give interchangeable tasks their (level, agent) keys in ascending order."""
     where = {i: (lv, a) for a, i, lv in chosen}

@@ -1,0 +1,138 @@
+"""Re-planning with some agents kept (leveling.py) and the polished start (polish.py), against
+the brute force; and the fact behind them on random-20-4."""
+
+from __future__ import annotations
+
+import itertools
+import time
+
+import pytest
+from brute import brute_force, least_cycle_time
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+from strategies import small_cells, states
+from test_properties import assert_valid
+from test_window import _one_task_per_level, _plan
+
+from cellctl.core.assignment import ideals
+from cellctl.core.assignment.exact import solve_exact
+from cellctl.core.assignment.instance import build_instance
+from cellctl.core.assignment.leveling import loaded, replan
+from cellctl.core.assignment.polish import as_start, polish
+from cellctl.core.assignment.solve import evaluate
+from cellctl.core.model import Agent, Cell, JobQualityState
+from cellctl.core.randomjobs import random_cell
+
+SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[
+    HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+
+
+def _random_plan(cell: Cell, data: st.DataObject):
+    """A valid plan with a drawn agent per task: the job's order, one task a level."""
+    inst = build_instance(cell, "J", None)
+    groups = []
+    for t in inst.order():
+        a = data.draw(st.sampled_from(inst.agents(t)))
+        groups.append(((t,), ()) if a is Agent.HUMAN else ((), (t,)))
+    return inst, groups
+
+
+def _agents(groups) -> dict[str, Agent]:
+    return {t: a for h, r in groups for a, ts in ((Agent.HUMAN, h), (Agent.ROBOT, r))
+            for t in ts}
+
+
+def _nominal_c(inst, groups) -> float:
+    """Sum over levels of the longer agent's load (no pause)."""
+    return sum(max(sum(inst.time[Agent.HUMAN, t] for t in h),
+                   sum(inst.time[Agent.ROBOT, t] for t in r)) for h, r in groups)
+
+
+def _assert_levels(inst, groups) -> None:
+    """Every task once, with an able agent, no empty level, precedences kept."""
+    placed = [t for h, r in groups for t in h + r]
+    assert sorted(placed) == sorted(inst.tasks) and all(h or r for h, r in groups)
+    assert all(inst.able(a, t) for t, a in _agents(groups).items())
+    level = {t: k for k, (h, r) in enumerate(groups) for t in h + r}
+    assert all(level[i] < level[j] for i, j in inst.edges)
+
+
+def _setup(inst):
+    job = ideals.Job(inst)
+    order, avail = ideals.ideals(job, time.perf_counter() + 60)
+    return job, order, avail
+
+
+@SETTINGS
+@given(data=st.data())
+def test_keeping_every_agent_gives_the_least_cycle_time(data: st.DataObject) -> None:
+    cell = data.draw(small_cells(min_tasks=1, max_tasks=7))
+    inst, groups = _random_plan(cell, data)
+    job, order, avail = _setup(inst)
+    out = replan(job, order, avail, groups, job.full, time.perf_counter() + 60)
+    assert _agents(out) == _agents(groups)
+    _assert_levels(inst, out)
+    assert _nominal_c(inst, out) == pytest.approx(least_cycle_time(cell, "J", _agents(groups)))
+
+
+@SETTINGS
+@given(data=st.data())
+def test_keeping_the_loaded_agents_gives_the_best_plan_of_the_rest(data: st.DataObject) -> None:
+    """Metrics aside (they are fixed with the loaded tasks): the least costs + c / t_Amax over
+    every split of the other tasks, each scored by the brute force's best levels."""
+    cell = data.draw(small_cells(min_tasks=1, max_tasks=6))
+    inst, groups = _random_plan(cell, data)
+    job, order, avail = _setup(inst)
+    keep = loaded(job)
+    kept = {t for k, t in enumerate(job.tasks) if keep >> k & 1}
+    out = replan(job, order, avail, groups, keep, time.perf_counter() + 60)
+    _assert_levels(inst, out)
+    agents = _agents(out)
+    assert all(agents[t] is a for t, a in _agents(groups).items() if t in kept)
+    free = [t for t in inst.tasks if t not in kept]
+    best = float("inf")
+    for choice in itertools.product(*(inst.agents(t) for t in free)):
+        assign = _agents(groups) | dict(zip(free, choice, strict=True))
+        cost = sum(inst.cost[a, t] for t, a in assign.items())
+        best = min(best, cost + least_cycle_time(cell, "J", assign) / inst.t_amax)
+    cost = sum(inst.cost[a, t] for t, a in agents.items())
+    assert cost + _nominal_c(inst, out) / inst.t_amax == pytest.approx(best)
+
+
+@SETTINGS
+@given(data=st.data())
+def test_polish_keeps_the_plan_valid_and_never_beats_the_optimum(data: st.DataObject) -> None:
+    cell = data.draw(small_cells(min_tasks=2, max_tasks=7))
+    state = data.draw(states(cell))
+    inst = build_instance(cell, "J", state)
+    start = _one_task_per_level(inst)
+    _, start_obj, metrics = evaluate(inst, start)
+    assume(all(v.value <= v.bound + 1e-9 for v in metrics.values()))
+    expected = brute_force(cell, "J", state)
+    assert expected is not None
+    ex = solve_exact(inst, None, time.perf_counter())  # at its deadline: the ideals, no plan
+    out = polish(inst, ex, start, time.perf_counter() + 60)
+    plan = _plan(inst, out)
+    assert_valid(cell, plan, state)
+    assert expected[0] - 1e-6 <= plan.objective <= start_obj + 1e-9
+    chosen = as_start(inst, out)
+    if chosen is not None:  # the MILP's start: the same plan
+        assert {(a, t) for a, t, _ in chosen} == {(a, t) for t, a in _agents(out).items()}
+
+
+# random-20-4's plan at 12.8133 that CBC (2 s) and the windows both stop at, and the optimum
+# 12.73 (proven by CBC in ~6 s, and by CP-SAT): the same split of the loaded tasks
+STUCK = [(("T16", "T17"), ("T11",)), (("T7", "T15"), ("T5",)),
+         (("T3", "T8", "T10"), ("T6", "T13", "T18")),
+         (("T1", "T2", "T4", "T19"), ("T9", "T12", "T14", "T20"))]
+
+
+def test_random_20_4_the_stuck_plan_re_planned_is_the_optimum() -> None:
+    cell = random_cell(20, 4)
+    inst = build_instance(cell, next(iter(cell.jobs)), None)
+    assert evaluate(inst, STUCK)[1] == pytest.approx(12.81333, abs=1e-4)
+    job, order, avail = _setup(inst)
+    out = replan(job, order, avail, STUCK, loaded(job), time.perf_counter() + 60)
+    plan = _plan(inst, out)
+    assert_valid(cell, plan, JobQualityState())
+    assert plan.objective == pytest.approx(12.73)
