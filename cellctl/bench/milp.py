@@ -5,8 +5,8 @@ solved to proven optimality many times and the medians compared. The random fami
 once per instance under the 2 s deadline a plan gets between two jobs; there the figure that
 matters is the gap at the deadline, and the plain model's time and gap are shown beside it, and
 beside them each alternative tried for issue 11 (`alternatives`: the strong MILP alone with CBC
-and with HiGHS, the exact search then HiGHS, the planner without its windows, and without
-the loads bound (loads.py)).
+and with HiGHS, the exact search then HiGHS, the planner without its re-planning (polish.py,
+leveling.py), without its windows, and without the loads bound (loads.py)).
 """
 
 from __future__ import annotations
@@ -51,6 +51,7 @@ ALTERNATIVES: dict[str, tuple[str, str, dict]] = {
     "milp_cbc": ("cbc", "strong", {"exact": False, "windows": False}),  # before issue 11
     "milp_highs": ("highs", "strong", {"exact": False, "windows": False}),
     "exact_highs": ("highs", "strong", {}),
+    "no_polish": ("cbc", "strong", {"polish": False}),  # before the re-planning (leveling.py)
     "no_windows": ("cbc", "strong", {"windows": False}),  # the planner without window.py
     "no_loads": ("cbc", "strong", {"loads": False}),  # without loads.py's bound
 }

@@ -17,7 +17,7 @@ from test_window import _one_task_per_level, _plan
 from cellctl.core.assignment import ideals
 from cellctl.core.assignment.exact import solve_exact
 from cellctl.core.assignment.instance import build_instance
-from cellctl.core.assignment.leveling import loaded, replan
+from cellctl.core.assignment.leveling import band_ideals, loaded, replan
 from cellctl.core.assignment.polish import as_start, polish
 from cellctl.core.assignment.solve import evaluate
 from cellctl.core.model import Agent, Cell, JobQualityState
@@ -111,7 +111,7 @@ def test_polish_keeps_the_plan_valid_and_never_beats_the_optimum(data: st.DataOb
     expected = brute_force(cell, "J", state)
     assert expected is not None
     ex = solve_exact(inst, None, time.perf_counter())  # at its deadline: the ideals, no plan
-    out = polish(inst, ex, start, time.perf_counter() + 60)
+    out = polish(inst, start, time.perf_counter() + 60, ex.ideals, ex.job)
     plan = _plan(inst, out)
     assert_valid(cell, plan, state)
     assert expected[0] - 1e-6 <= plan.objective <= start_obj + 1e-9
@@ -136,3 +136,39 @@ def test_random_20_4_the_stuck_plan_re_planned_is_the_optimum() -> None:
     plan = _plan(inst, out)
     assert_valid(cell, plan, JobQualityState())
     assert plan.objective == pytest.approx(12.73)
+
+
+@SETTINGS
+@given(data=st.data())
+def test_a_band_as_wide_as_the_job_holds_every_ideal(data: st.DataObject) -> None:
+    cell = data.draw(small_cells(min_tasks=1, max_tasks=7))
+    inst, groups = _random_plan(cell, data)
+    job, order, avail = _setup(inst)
+    band = band_ideals(job, groups, len(inst.tasks), time.perf_counter() + 60, 10**9)
+    assert band is not None
+    assert band[0] == order and band[1] == avail
+
+
+@SETTINGS
+@given(data=st.data())
+def test_a_narrow_band_holds_the_plan_and_re_plans_it_validly(data: st.DataObject) -> None:
+    """Every ideal the plan (one task a level) passes through is in the band, and each is
+    closed under the predecessors; re-planning over the band keeps the plan valid and never
+    makes it worse."""
+    cell = data.draw(small_cells(min_tasks=1, max_tasks=7))
+    inst, groups = _random_plan(cell, data)
+    width = data.draw(st.integers(1, 3))
+    job, _, _ = _setup(inst)
+    order, avail = band_ideals(job, groups, width, time.perf_counter() + 60, 10**9)
+    index = {t: k for k, t in enumerate(job.tasks)}
+    done = 0
+    for h, r in groups:
+        for t in h + r:
+            done |= 1 << index[t]
+        assert done in avail
+    for d in order:
+        assert all(job.pred[k] & ~d == 0 for k in range(len(job.tasks)) if d >> k & 1)
+    out = replan(job, order, avail, groups, job.full, time.perf_counter() + 60, band=True)
+    _assert_levels(inst, out)
+    assert _agents(out) == _agents(groups)
+    assert _nominal_c(inst, out) <= _nominal_c(inst, groups) + 1e-9

@@ -79,16 +79,17 @@ def test_a_window_scores_its_share_of_the_whole_plan() -> None:
             assert share + cost + c / inst.t_amax == pytest.approx(plan.objective, abs=1e-9)
 
 
-def test_big_jobs_get_valid_plans_from_the_windows() -> None:
-    """A 40-task job under the 2 s deadline: a valid plan and a gap, with and without windows
-    (which of the two is better is the bench's to measure, not a test's)."""
+@pytest.mark.parametrize(("polish", "windows"), [(True, True), (True, False), (False, True),
+                                                 (False, False)])
+def test_big_jobs_get_valid_plans_from_the_polish(polish: bool, windows: bool) -> None:
+    """A 40-task job under the 2 s deadline: a valid plan and a gap, with and without the
+    re-planning and the windows (which is better is the bench's to measure, not a test's)."""
     cell = random_cell(40, 1)
     job = next(iter(cell.jobs))
     inst = build_instance(cell, job)
-    for windows in (True, False):
-        plan = solve_instance(inst, time_limit_s=2.0, windows=windows)
-        assert plan.status in ("feasible", "optimal"), plan.reason
-        assert plan.gap is not None and 0 <= plan.gap < 1
-        assert_valid(cell, plan, JobQualityState())
+    plan = solve_instance(inst, time_limit_s=2.0, polish=polish, windows=windows)
+    assert plan.status in ("feasible", "optimal"), plan.reason
+    assert plan.gap is not None and 0 <= plan.gap < 1
+    assert_valid(cell, plan, JobQualityState())
 
 

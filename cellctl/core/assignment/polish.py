@@ -37,9 +37,10 @@ _REL = 1e-9
 
 def polish(inst: Instance, groups: Groups, deadline: float,
            ideals: tuple[list[int], dict[int, int]] | None = None,
-           job: Job | None = None) -> Groups:
+           job: Job | None = None, *, replanning: bool = True, windows: bool = True) -> Groups:
     """`groups` (a valid plan) re-planned and re-planned by windows until neither improves;
-    `ideals` (with `job`, their bit masks): all the job's, when known."""
+    `ideals` (with `job`, their bit masks): all the job's, when known. `replanning` and
+    `windows` choose the steps (for the bench's alternatives)."""
     best = _objective(inst, groups)
     if best is None or not inst.tasks:
         return groups
@@ -49,18 +50,18 @@ def polish(inst: Instance, groups: Groups, deadline: float,
     def replanned(g: Groups) -> Groups | None:
         return _replan(inst, job, ideals, g, keep, deadline)
 
-    def windows(g: Groups) -> Groups:
+    def by_windows(g: Groups) -> Groups:
         return improve_by_windows(inst, g, deadline, lambda w, h: evaluate(w, h)[1])
 
-    steps = (replanned, windows)
+    steps = [step for step, on in ((replanned, replanning), (by_windows, windows)) if on]
     stale = 0  # steps in a row that did not improve
     k = 0
-    while stale < len(steps) and time.perf_counter() < deadline:
+    while steps and stale < len(steps) and time.perf_counter() < deadline:
         got = steps[k % len(steps)](groups)
         k += 1
         value = None if got is None else _objective(inst, got)
         if value is not None and value < best - _REL * max(1.0, abs(best)):
-            groups, best, stale = got, value, 1
+            groups, best, stale = got, value, 1 if len(steps) > 1 else 0
         else:
             stale += 1
     return groups

@@ -10,10 +10,11 @@ The order within the deadline (strong formulation): the exact search over the jo
 (exact.py) with up to EXACT_SHARE of the time, which answers alone when it proves the optimum
 (chain-like jobs, the paper's); else the MILP from a local-search start, its gap taken against
 the best of CBC's bound, simple_bound, the exact search's bound and the agents' loads bound
-(loads.py); a proven MILP optimum is
-then made canonical (canonical.py); on big jobs a plan the MILP has not proven is improved by
-re-planning windows of its levels exactly (window.py). The plan's "solver" stays the
-configured MILP solver.
+(loads.py), computed after it when it did not prove the plan. When the exact search enumerated
+the job's ideals but did not prove it, the start is polished first (polish.py: exact
+re-planning with the loaded tasks kept, and windows). A proven MILP optimum is then made
+canonical (canonical.py); on big jobs a plan the MILP has not proven is polished in the time
+left. The plan's "solver" stays the configured MILP solver.
 """
 
 from __future__ import annotations
@@ -35,7 +36,8 @@ from cellctl.core.assignment.formulation import (
 )
 from cellctl.core.assignment.instance import Instance, build_instance
 from cellctl.core.assignment.loads import load_bound
-from cellctl.core.assignment.polish import as_start, polish
+from cellctl.core.assignment.polish import as_start
+from cellctl.core.assignment.polish import polish as polished_groups
 from cellctl.core.assignment.reason import infeasibility_reason
 from cellctl.core.assignment.start import start_plan
 from cellctl.core.model import (
@@ -56,11 +58,12 @@ _READBACK_S = 0.005  # reading the solution back and post-processing it
 _MIN_EXACT_S = 0.02  # less time than this left: no exact search
 EXACT_SHARE = 0.7  # of the time left after the start: the exact search's, then the MILP's
 _CANONICAL_MIN_S = 0.5  # the fewest-levels solve gets at least this, time allowing
-WINDOWS_MIN_TASKS = 25  # from here on the windows (window.py) get a share of the MILP's time
-WINDOWS_SHARE = 0.35  # measured on the 40-task family: gaps 1.4-3.3 % -> 0.6-2.0 %
-_MILP_ROOT_S = 0.9  # CBC gets at least this when the windows run ...
-_MIN_WINDOWS_S = 0.2  # ... and they at least this
 POLISH_SHARE = 0.5  # of the time left after the start, at most, for polishing it (polish.py)
+POLISH_BIG_MIN_TASKS = 25  # from here on the polish gets a share of the MILP's time ...
+POLISH_SHARE_BIG = 0.35  # ... this (measured on the 40-task family, windows alone: gaps
+# 1.4-3.3 % -> 0.6-2.0 %; with the re-planning 0.53-0.85 %)
+_MILP_ROOT_S = 0.9  # CBC gets at least this when the polish runs after it ...
+_MIN_POLISH_S = 0.2  # ... and the polish at least this
 LOADS_SHARE = 0.15  # of the time left before the MILP, kept for loads.py's bound after it
 _BUILD_S_PER_VAR = 1.5e-4  # measured ~1e-4 s per level variable (python-mip), with margin
 
@@ -78,8 +81,8 @@ def solve_job(cell: Cell, job: str, state: JobQualityState | None = None, *,
 
 def solve_instance(inst: Instance, *, solver: str = "cbc", time_limit_s: float = 5.0,
                    formulation: str = "strong", warm_start: bool = True,
-                   canonical: bool = True, exact: bool = True, windows: bool = True,
-                   loads: bool = True) -> Plan:
+                   canonical: bool = True, exact: bool = True, polish: bool = True,
+                   windows: bool = True, loads: bool = True) -> Plan:
     """Solve `inst` within `time_limit_s`, which covers the whole call after the solver is loaded.
 
     That is the starting plan (greedy, then local search), building the model, CBC and
@@ -88,8 +91,11 @@ def solve_instance(inst: Instance, *, solver: str = "cbc", time_limit_s: float =
     A proven optimum is then made canonical within the same deadline (fewest levels, fixed
     tie-break: canonical.py) unless `canonical` is False. With `exact` (and the strong
     formulation) the exact search (exact.py) runs first and answers when it proves the optimum.
-    With `windows`, on big jobs the MILP leaves WINDOWS_SHARE of its time to re-planning
-    windows of its plan exactly (window.py) when it has not proven it optimal. With `loads`
+    With `polish`, a start on a job whose ideals the exact search enumerated is polished
+    before the MILP (polish.py: re-planning with the loaded tasks kept, windows), for up to
+    POLISH_SHARE of the time left; on big jobs the MILP leaves POLISH_SHARE_BIG of its time to
+    polishing its plan when it has not proven it optimal (`windows` alone: by windows only,
+    the planner before the re-planning). With `loads`
     (and the strong formulation) the agents' whole loads give a lower bound (loads.py) for
     the gap. Not as a cut objective >= bound in the MILP: measured on the 40-task family,
     CBC's plans at 2 s then swing either way with the bound's value (random-40-0: 26.42 with
@@ -113,11 +119,11 @@ def solve_instance(inst: Instance, *, solver: str = "cbc", time_limit_s: float =
             lower = ex.lower_bound
         start = start_plan(inst, max_levels(inst),
                            budget_s=min(0.3, 0.15 * (deadline - time.perf_counter())))
-        if start is not None and ex is not None and ex.ideals is not None:
-            polished = as_start(inst, polish(
+        if polish and start is not None and ex is not None and ex.ideals is not None:
+            polished = as_start(inst, polished_groups(
                 inst, _groups(inst, start),
                 time.perf_counter() + POLISH_SHARE * (deadline - time.perf_counter()),
-                ex.ideals, ex.job))
+                ex.ideals, ex.job, windows=windows))
             if polished is not None:
                 start = polished
         if start is not None and (deadline - time.perf_counter()
@@ -137,11 +143,12 @@ def solve_instance(inst: Instance, *, solver: str = "cbc", time_limit_s: float =
     # for after the MILP, which gets the rest
     reserve = LOADS_SHARE * (deadline - time.perf_counter()) if loads else 0.0
     remaining = max(_MIN_SOLVE_S, deadline - time.perf_counter() - _READBACK_S - reserve)
-    windows = windows and formulation == "strong" and len(inst.tasks) >= WINDOWS_MIN_TASKS
-    if windows:  # the windows' share of the time comes after CBC's, which keeps enough for
+    after = (polish or windows) and formulation == "strong" and len(
+        inst.tasks) >= POLISH_BIG_MIN_TASKS
+    if after:  # the polish's share of the time comes after CBC's, which keeps enough for
         # its root node: its bound there is the gap's (measured ~0.5-0.8 s on 40 tasks, loaded)
-        remaining = max(_MIN_SOLVE_S, (1.0 - WINDOWS_SHARE) * remaining,
-                        min(_MILP_ROOT_S, remaining - _MIN_WINDOWS_S))
+        remaining = max(_MIN_SOLVE_S, (1.0 - POLISH_SHARE_BIG) * remaining,
+                        min(_MILP_ROOT_S, remaining - _MIN_POLISH_S))
     status = f.model.optimize(max_seconds=remaining)
     elapsed = time.perf_counter() - t0
 
@@ -170,9 +177,10 @@ def solve_instance(inst: Instance, *, solver: str = "cbc", time_limit_s: float =
                     metrics={}, solver=solver, solve_time_s=elapsed, gap=None,
                     reason=f"solver ended with status {status.name} and no valid plan")
     (plan_levels, objective, metrics), chosen = min(plans, key=lambda e: e[0][1])
-    if windows and not opt:
-        better = evaluate(inst, polish(inst, _groups(inst, chosen),
-                                       deadline - _READBACK_S - reserve))
+    if after and not opt:
+        better = evaluate(inst, polished_groups(inst, _groups(inst, chosen),
+                                                deadline - _READBACK_S - reserve,
+                                                replanning=polish, windows=windows))
         if within_bounds(better[2]) and better[1] < objective:
             plan_levels, objective, metrics = better
         elapsed = time.perf_counter() - t0
