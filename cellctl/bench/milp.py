@@ -48,9 +48,10 @@ def _paper_instances() -> list[tuple[str, Instance]]:
 # the alternatives measured beside the planner on the family, same run, same deadline (issue 11):
 # name -> (solver, formulation, solve_instance options)
 ALTERNATIVES: dict[str, tuple[str, str, dict]] = {
-    "milp_cbc": ("cbc", "strong", {"exact": False, "windows": False}),  # before issue 11
-    "milp_highs": ("highs", "strong", {"exact": False, "windows": False}),
-    "exact_highs": ("highs", "strong", {}),
+    # the strong MILP alone (its gap against the loads bound too), as before issue 11
+    "milp_cbc": ("cbc", "strong", {"exact": False, "polish": False, "windows": False}),
+    "milp_highs": ("highs", "strong", {"exact": False, "polish": False, "windows": False}),
+    "exact_highs": ("highs", "strong", {}),  # the planner with HiGHS for CBC
     "no_polish": ("cbc", "strong", {"polish": False}),  # before the re-planning (leveling.py)
     "no_windows": ("cbc", "strong", {"windows": False}),  # the planner without window.py
     "no_loads": ("cbc", "strong", {"loads": False}),  # without loads.py's bound
