@@ -19,7 +19,7 @@ from cellctl.core.assignment.exact import solve_exact
 from cellctl.core.assignment.instance import build_instance
 from cellctl.core.assignment.leveling import band_ideals, loaded, replan
 from cellctl.core.assignment.polish import as_start, polish
-from cellctl.core.assignment.solve import evaluate
+from cellctl.core.assignment.solve import evaluate, solve_instance
 from cellctl.core.model import Agent, Cell, JobQualityState
 from cellctl.core.randomjobs import random_cell
 
@@ -172,3 +172,78 @@ def test_a_narrow_band_holds_the_plan_and_re_plans_it_validly(data: st.DataObjec
     _assert_levels(inst, out)
     assert _agents(out) == _agents(groups)
     assert _nominal_c(inst, out) <= _nominal_c(inst, groups) + 1e-9
+
+
+def _layered_plan(cell: Cell, data: st.DataObject):
+    """A valid plan with a drawn agent per task: one level per depth (several tasks a level)."""
+    inst = build_instance(cell, "J", None)
+    depth = inst.depths()
+    groups = []
+    for lv in range(1, max(depth.values(), default=0) + 1):
+        tasks = [t for t in inst.tasks if depth[t] == lv]
+        agents = {t: data.draw(st.sampled_from(inst.agents(t))) for t in tasks}
+        groups.append((tuple(t for t in tasks if agents[t] is Agent.HUMAN),
+                       tuple(t for t in tasks if agents[t] is Agent.ROBOT)))
+    return inst, groups
+
+
+@pytest.mark.parametrize("dense", [True, False])
+@SETTINGS
+@given(data=st.data())
+def test_a_band_holds_a_plan_of_wide_levels_and_re_plans_it(
+        monkeypatch: pytest.MonkeyPatch, dense: bool, data: st.DataObject) -> None:
+    """Levels of several tasks, in the tables' dense and sorted forms: the plan's ideals are in
+    the band, every level the shortest path tries leads to one of the band's ideals, and the
+    re-planned plan is valid, keeps every agent and is no longer."""
+    if not dense:
+        monkeypatch.setattr(ideals, "DENSE_MAX_TASKS", 0)
+    cell = data.draw(small_cells(min_tasks=1, max_tasks=7))
+    inst, groups = _layered_plan(cell, data)
+    job, _, _ = _setup(inst)
+    width = data.draw(st.integers(max(len(h) + len(r) for h, r in groups), 8))
+    order, avail = band_ideals(job, groups, width, time.perf_counter() + 60, 10**9)
+    index = {t: k for k, t in enumerate(job.tasks)}
+    done = 0
+    for h, r in groups:
+        for t in h + r:
+            done |= 1 << index[t]
+        assert done in avail
+    for d in order:
+        sub = avail[d]
+        while sub:  # every non-empty subset of the available tasks
+            assert d | sub in avail
+            sub = (sub - 1) & avail[d]
+    out = replan(job, order, avail, groups, job.full, time.perf_counter() + 60, band=True)
+    _assert_levels(inst, out)
+    assert _agents(out) == _agents(groups)
+    assert _nominal_c(inst, out) <= _nominal_c(inst, groups) + 1e-9
+
+
+@SETTINGS
+@given(data=st.data())
+def test_polish_over_a_band_keeps_the_plan_valid_and_never_beats_the_optimum(
+        data: st.DataObject) -> None:
+    """The big jobs' path: no ideals given, so the re-planning runs over a band."""
+    cell = data.draw(small_cells(min_tasks=2, max_tasks=7))
+    state = data.draw(states(cell))
+    inst = build_instance(cell, "J", state)
+    start = _one_task_per_level(inst)
+    _, start_obj, metrics = evaluate(inst, start)
+    assume(all(v.value <= v.bound + 1e-9 for v in metrics.values()))
+    expected = brute_force(cell, "J", state)
+    assert expected is not None
+    plan = _plan(inst, polish(inst, start, time.perf_counter() + 60))
+    assert_valid(cell, plan, state)
+    assert expected[0] - 1e-6 <= plan.objective <= start_obj + 1e-9
+
+
+def test_a_job_beyond_the_masks_still_gets_a_plan() -> None:
+    """70 tasks: no ideals fit in 64-bit masks, so no band; the windows and CBC still plan."""
+    cell = random_cell(70, 0)
+    inst = build_instance(cell, next(iter(cell.jobs)), None)
+    job = ideals.Job(inst)
+    assert band_ideals(job, [((), tuple(inst.order()))], 10, time.perf_counter() + 5,
+                       10**9) is None
+    plan = solve_instance(inst, time_limit_s=2.0)
+    assert plan.status in ("feasible", "optimal"), plan.reason
+    assert_valid(cell, plan, JobQualityState())

@@ -220,8 +220,8 @@ class Table:
 
     def __init__(self, masks: np.ndarray, values: np.ndarray, n: int) -> None:
         self.dense = n <= DENSE_MAX_TASKS
-        if self.dense:
-            self.vals = np.zeros(1 << n)
+        if self.dense:  # a mask that is not a key reads as never reachable
+            self.vals = np.full(1 << n, np.inf)
             self.vals[masks] = values
         else:
             k = np.argsort(masks)
@@ -304,9 +304,10 @@ def bits(x: int) -> Iterator[int]:
 _BIG = 1e9  # an agent's time and cost for a task it cannot do: never the cheapest split
 
 
-def level_costs(job: Job, levels: np.ndarray, prices: Prices, chunk: int = 256
-                 ) -> np.ndarray:
-    """g(S) = min over the splits of S of the priced costs + max(human, robot time), per S."""
+def level_costs(job: Job, levels: np.ndarray, prices: Prices, chunk: int = 256,
+                deadline: float | None = None) -> np.ndarray | None:
+    """g(S) = min over the splits of S of the priced costs + max(human, robot time), per S;
+    None at `deadline` (checked between chunks), when one is given."""
     n = len(job.tasks)
     th, tr, ch, cr = (np.full(n, _BIG) for _ in range(4))
     for k, opts in enumerate(job.options):
@@ -324,6 +325,8 @@ def level_costs(job: Job, levels: np.ndarray, prices: Prices, chunk: int = 256
             continue
         positions = np.nonzero(sizes == k)[0]
         for lo in range(0, len(positions), chunk):
+            if deadline is not None and time.perf_counter() > deadline:
+                return None
             pos = positions[lo:lo + chunk]
             on = (levels[pos][:, None] >> np.arange(n, dtype=np.int64)) & 1
             idx = np.nonzero(on)[1].reshape(len(pos), k)

@@ -3,10 +3,12 @@
 With the agent fixed for every task that carries a job-quality load, the human's loads are
 fixed too, so the metrics no longer constrain the rest: the best levels and the best split of
 the other tasks are the metric-free shortest path through the job's ideals (ideals.py), one
-numpy pass. The local search and the windows (window.py) move a task, or the tasks of a few
-consecutive levels, at a time and miss re-orderings across the whole job: on random-20-4, CBC
-and the windows both stop at 12.81 with the optimum's split of the loaded tasks, whose
-re-planning gives the optimum 12.73 (CBC then proves it in ~0.1 s instead of ~6 s).
+numpy pass. (Exactly the best while no average metric's pause is over c; with one, c weighs
+less in the objective, which `time_weight` lets the caller try.) The local search and the
+windows (window.py) move a task, or the tasks of a few consecutive levels, at a time and miss
+re-orderings across the whole job: on random-20-4, CBC and the windows both stop at 12.81 with
+the optimum's split of the loaded tasks, whose re-planning gives the optimum 12.73 (CBC then
+proves it in ~0.1 s instead of ~6 s).
 """
 
 from __future__ import annotations
@@ -44,13 +46,15 @@ def loaded(job: Job) -> int:
 
 
 def replan(job: Job, order: list[int], avail: dict[int, int], groups: Groups, keep: int,
-           deadline: float, band: bool = False, time_weight: float = 1.0) -> Groups | None:
+           deadline: float, band: bool = False, time_weight: float = 1.0,
+           levels: np.ndarray | None = None) -> Groups | None:
     """The best plan, metrics aside, that keeps every task of `keep` (a mask) with its agent in
     `groups`, over the ideals `order` (all the job's, or with `band` those of band_ideals);
     None at `deadline`. Equal plans tie-break on fewer levels, then on mask order.
 
     The least costs + `time_weight` c / t_Amax: below 1 when an average metric's pause (fixed
-    with the loaded tasks) is over c, where a shorter c no longer pays."""
+    with the loaded tasks) is over c, where a shorter c no longer pays. `levels`: what
+    level_masks gives for these ideals, when the caller has it already."""
     human_tasks = {t for h, _ in groups for t in h}
     fixed = copy.copy(job)
     fixed.options = [[o for o in opts if not keep >> k & 1
@@ -58,12 +62,12 @@ def replan(job: Job, order: list[int], avail: dict[int, int], groups: Groups, ke
                      for k, opts in enumerate(job.options)]
     prices = Prices.make(fixed, (0.0,) * len(job.average), (0.0,) * len(job.summed))
     prices = dataclasses.replace(prices, time_w=time_weight * prices.time_w)
-    # every level: over all the ideals, the maximal tasks of one; over a band, any subset of
-    # an ideal's available tasks (not every one is the maximal set of an ideal in the band)
-    anti = _levels(len(job.tasks), order, avail) if band else antichains(fixed, order)
-    if time.perf_counter() > deadline:
+    if levels is None:
+        levels = level_masks(job, order, avail, band)
+    costs = level_costs(fixed, levels, prices, deadline=deadline)
+    if costs is None:
         return None
-    g = Table(anti, level_costs(fixed, anti, prices) + LEVEL_TIE, len(job.tasks))
+    g = Table(levels, costs + LEVEL_TIE, len(job.tasks))
     first: dict[int, int] = {}
     if shortest(fixed, order, avail, g, deadline, best=first) is None:
         return None
@@ -76,7 +80,14 @@ def replan(job: Job, order: list[int], avail: dict[int, int], groups: Groups, ke
     return out
 
 
-def _levels(n: int, order: list[int], avail: dict[int, int]) -> np.ndarray:
+def level_masks(job: Job, order: list[int], avail: dict[int, int], band: bool) -> np.ndarray:
+    """Every level a plan over these ideals can have: over all the job's ideals the maximal
+    tasks of one; over a band any subset of an ideal's available tasks (not every one is the
+    maximal set of an ideal in the band)."""
+    return _subsets(len(job.tasks), order, avail) if band else antichains(job, order)
+
+
+def _subsets(n: int, order: list[int], avail: dict[int, int]) -> np.ndarray:
     """Every non-empty subset of an ideal's available tasks, once."""
     by_size: dict[int, list[int]] = {}
     for d in order:
@@ -111,8 +122,11 @@ def band_ideals(job: Job, groups: Groups, width: int, deadline: float,
     task each is in the band too, so the band is closed under the levels the shortest path
     (ideals.shortest) tries, once a task is available only where adding it keeps D in the band.
     The plan itself is in the band when no level has more than `width` tasks. None when its
-    level choices are over `max_choices`, or at `deadline`.
+    level choices are over `max_choices`, at `deadline`, or for jobs over 62 tasks (the masks
+    are numpy int64 in the shortest path, as in ideals.ideals).
     """
+    if len(job.tasks) > 62:
+        return None
     index = {t: k for k, t in enumerate(job.tasks)}
     seq = [index[t] for h, r in groups for t in sorted(h + r, key=index.__getitem__)]
     near = [0] * (len(seq) + 1)  # near[a]: the tasks at places a .. a + width - 1

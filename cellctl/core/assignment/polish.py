@@ -6,7 +6,7 @@ So plans are polished, in turn while either improves:
 
 - re-planning (leveling.py): every level and the split of every task without a job-quality
   load, exactly, the loaded tasks kept with their agents; over all the job's ideals when the
-  exact search enumerated them, else over the ideals near the plan (a band of BAND_WIDTH);
+  exact search enumerated them, else over the ideals near the plan (a band, BAND_WIDTHS);
 - windows (window.py): a few consecutive levels re-planned exactly, loaded tasks included.
 
 The order is fixed, so the plan is the same on every run of the same length.
@@ -19,7 +19,7 @@ import time
 from cellctl.core.assignment.formulation import max_levels
 from cellctl.core.assignment.ideals import Job
 from cellctl.core.assignment.instance import Instance
-from cellctl.core.assignment.leveling import band_ideals, loaded, replan
+from cellctl.core.assignment.leveling import band_ideals, level_masks, loaded, replan
 from cellctl.core.assignment.local_search import merge_unlinked
 from cellctl.core.assignment.start import order_identical
 from cellctl.core.assignment.window import improve_by_windows
@@ -78,9 +78,11 @@ def _replan(inst: Instance, job: Job, ideals: tuple[list[int], dict[int, int]] |
                 break
         else:
             return None
+    masks = level_masks(job, *ideals, band)
     best: tuple[float, Groups] | None = None
     for weight in TIME_WEIGHTS if job.average else TIME_WEIGHTS[:1]:
-        got = replan(job, *ideals, groups, keep, deadline, band=band, time_weight=weight)
+        got = replan(job, *ideals, groups, keep, deadline, band=band, time_weight=weight,
+                     levels=masks)
         if got is None:
             break
         levels, objective, metrics = evaluate(inst, got)

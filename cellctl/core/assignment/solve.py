@@ -10,7 +10,8 @@ The order within the deadline (strong formulation): the exact search over the jo
 (exact.py) with up to EXACT_SHARE of the time, which answers alone when it proves the optimum
 (chain-like jobs, the paper's); else the MILP from a local-search start, its gap taken against
 the best of CBC's bound, simple_bound, the exact search's bound and the agents' loads bound
-(loads.py), computed after it when it did not prove the plan. When the exact search enumerated
+(loads.py), computed after it when it did not prove the plan (a start returned for want of
+time for the MILP has the gap without the loads bound). When the exact search enumerated
 the job's ideals but did not prove it, the start is polished first (polish.py: exact
 re-planning with the loaded tasks kept, and windows). A proven MILP optimum is then made
 canonical (canonical.py); on big jobs a plan the MILP has not proven is polished in the time
@@ -178,9 +179,10 @@ def solve_instance(inst: Instance, *, solver: str = "cbc", time_limit_s: float =
                     reason=f"solver ended with status {status.name} and no valid plan")
     (plan_levels, objective, metrics), chosen = min(plans, key=lambda e: e[0][1])
     if after and not opt:
-        better = evaluate(inst, polished_groups(inst, _groups(inst, chosen),
-                                                deadline - _READBACK_S - reserve,
-                                                replanning=polish, windows=windows))
+        better = evaluate(inst, polished_groups(
+            inst, _groups(inst, chosen), deadline - _READBACK_S - reserve,
+            None if ex is None else ex.ideals, None if ex is None else ex.job,
+            replanning=polish, windows=windows))
         if within_bounds(better[2]) and better[1] < objective:
             plan_levels, objective, metrics = better
         elapsed = time.perf_counter() - t0
