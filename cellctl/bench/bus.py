@@ -151,7 +151,8 @@ host = "127.0.0.1"
 port = {hub.info["port"]}
 channel = "can0"
 node_id = {NODE}
-""", encoding="utf-8")
+sdo_setup = false
+""", encoding="utf-8")  # the stand-in node has no SDO server: its set-up would only time out
         cell = load_cell(wired)
         jd = list(cell.jobs["JD"].tasks)
 
