@@ -172,12 +172,16 @@ class CellChart(Chart):
         self._hold("stop")
 
     def _hold(self, why: str) -> None:
-        """Pause for `why` (queued: a trigger fired in a callback runs after it, so the
-        state is not looked at here; `pause` outside a level is ignored)."""
-        if why not in self.holds:
+        """Pause for `why` (queued: a trigger fired in a callback runs after it; `pause`
+        outside a level is ignored, and the next level's start holds again). A hold asked
+        for again (the stop, every scan until the robot is safe) pauses only a running
+        level, so a standing hold is not an ignored trigger a scan."""
+        new = why not in self.holds
+        if new:
             self.emit(Held(why, self.now, self.panel_lost if why == "panel" else None))
         self.holds.add(why)
-        self.pause()
+        if new or self.is_job_level():
+            self.pause()
 
     def _release(self, why: str) -> None:
         """Resume once no reason to hold is left (queued after any pause fired before)."""

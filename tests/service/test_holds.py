@@ -39,3 +39,25 @@ def test_a_panel_lost_while_planning_holds_the_new_job_until_it_is_back() -> Non
     started = [c.action for c in chart.drain()
                if isinstance(c, Directive) and isinstance(c.action, Assign)]
     assert {a.agent.value for a in started} == {"human", "robot"}  # level 1 begins now
+
+
+def test_a_stop_asked_for_every_scan_pauses_once_and_is_not_an_ignored_trigger_a_scan(
+        ) -> None:
+    """The service's stop holds the cell on every scan until the robot is safe (scan.py):
+    the level pauses once, one Held record, and no `pause` is ignored while it stands."""
+    cell = load_cell(CELL)
+    chart = CellChart(cell)
+    chart.begin()
+    chart.drain()
+    chart.planned(plan=solve_job(cell, "J1"))
+    chart.scan(inputs=ScanInputs())
+    chart.drain()
+    assert chart.state == "job_level"
+    out = []
+    for _ in range(50):
+        chart.hold_for_stop()
+        chart.scan(inputs=ScanInputs())
+        out += chart.drain()
+    assert chart.state == "job_paused"
+    assert [c.why for c in out if isinstance(c, Held)] == ["stop"]
+    assert chart.ignored["pause"] == 0
