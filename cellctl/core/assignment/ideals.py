@@ -37,6 +37,7 @@ class Job:
         self.pred = [0] * n
         for i, j in inst.edges:
             self.pred[idx[j]] |= 1 << idx[i]
+        self.succ = [[j for j, p in enumerate(self.pred) if p >> k & 1] for k in range(n)]
         self.full = (1 << n) - 1
         self.inv_t = 1.0 / inst.t_amax
         self.summed = [m for m in inst.metrics if m.kind == "summed"]
@@ -63,6 +64,14 @@ class Job:
         for k, p in enumerate(self.pred):
             if not done >> k & 1 and p & ~done == 0:
                 out |= 1 << k
+        return out
+
+    def grown(self, a: int, b: int, e: int) -> int:
+        """The tasks available in ideal e = d | b, from those available in d (a, holding b)."""
+        out = a & ~b
+        for j in self.succ[b.bit_length() - 1]:
+            if self.pred[j] & ~e == 0:
+                out |= 1 << j
         return out
 
     def need(self, w: tuple[float, ...]) -> float:
@@ -110,7 +119,6 @@ def ideals(job: Job, deadline: float, limit: int = MAX_IDEALS,
         return None
     if 3 ** width(job) > max_choices:  # known at once, not after ~0.2 s of enumeration
         return None
-    succ = [[j for j, p in enumerate(job.pred) if p >> k & 1] for k in range(len(job.tasks))]
     avail = {0: job.available(0)}
     work = 1 << avail[0].bit_count()
     stack = [0]
@@ -123,10 +131,7 @@ def ideals(job: Job, deadline: float, limit: int = MAX_IDEALS,
             x ^= b
             e = d | b
             if e not in avail:
-                ae = a & ~b
-                for j in succ[b.bit_length() - 1]:
-                    if job.pred[j] & ~e == 0:
-                        ae |= 1 << j
+                ae = job.grown(a, b, e)
                 avail[e] = ae
                 work += 1 << ae.bit_count()
                 if len(avail) > limit or work > max_choices or (
@@ -143,7 +148,7 @@ def width(job: Job) -> int:
     the ideal of A's ancestors plus D has the rest of A available."""
     n = len(job.tasks)
     below = [0] * n  # per task, the mask of its descendants
-    succ = [[j for j, p in enumerate(job.pred) if p >> k & 1] for k in range(n)]
+    succ = job.succ
     done = [False] * n
 
     def desc(k: int) -> int:

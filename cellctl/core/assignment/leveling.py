@@ -133,7 +133,6 @@ def band_ideals(job: Job, groups: Groups, width: int, deadline: float,
     for a in range(len(seq)):
         for k in seq[a:a + width]:
             near[a] |= 1 << k
-    succ = [[j for j, p in enumerate(job.pred) if p >> k & 1] for k in range(len(job.tasks))]
     full = {0: job.available(0)}  # every available task
     lead = {0: 0}  # the length of the longest prefix of the order that the ideal holds
     avail: dict[int, int] = {}
@@ -156,11 +155,7 @@ def band_ideals(job: Job, groups: Groups, width: int, deadline: float,
             x ^= b
             e = d | b
             if e not in full:
-                fe = full[d] & ~b
-                for j in succ[b.bit_length() - 1]:
-                    if job.pred[j] & ~e == 0:
-                        fe |= 1 << j
-                full[e] = fe
+                full[e] = job.grown(full[d], b, e)
                 lead[e] = a
                 stack.append(e)
     order = sorted(avail, key=lambda d: (d.bit_count(), d))

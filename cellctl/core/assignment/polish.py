@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
+
 from cellctl.core.assignment.formulation import max_levels
 from cellctl.core.assignment.ideals import Job
 from cellctl.core.assignment.instance import Instance
@@ -46,9 +48,11 @@ def polish(inst: Instance, groups: Groups, deadline: float,
         return groups
     job = job or Job(inst)
     keep = loaded(job)
+    # over all the job's ideals the levels do not depend on the plan: priced once, not a round
+    masks = None if ideals is None else level_masks(job, *ideals, False)
 
     def replanned(g: Groups) -> Groups | None:
-        return _replan(inst, job, ideals, g, keep, deadline)
+        return _replan(inst, job, ideals, g, keep, deadline, masks)
 
     def by_windows(g: Groups) -> Groups:
         return improve_by_windows(inst, g, deadline, lambda w, h: evaluate(w, h)[1])
@@ -68,8 +72,10 @@ def polish(inst: Instance, groups: Groups, deadline: float,
 
 
 def _replan(inst: Instance, job: Job, ideals: tuple[list[int], dict[int, int]] | None,
-            groups: Groups, keep: int, deadline: float) -> Groups | None:
-    """The best re-planning of `groups` over the time weights, or None."""
+            groups: Groups, keep: int, deadline: float,
+            masks: np.ndarray | None = None) -> Groups | None:
+    """The best re-planning of `groups` over the time weights, or None; `masks`: the levels
+    over `ideals` when they are all the job's (level_masks)."""
     band = ideals is None
     if band:
         for width in BAND_WIDTHS:
@@ -78,7 +84,8 @@ def _replan(inst: Instance, job: Job, ideals: tuple[list[int], dict[int, int]] |
                 break
         else:
             return None
-    masks = level_masks(job, *ideals, band)
+    if band or masks is None:
+        masks = level_masks(job, *ideals, band)
     best: tuple[float, Groups] | None = None
     for weight in TIME_WEIGHTS if job.average else TIME_WEIGHTS[:1]:
         got = replan(job, *ideals, groups, keep, deadline, band=band, time_weight=weight,

@@ -83,8 +83,13 @@ def t_res(ex: Execution, ctx: Context, inp: ScanInputs, *, scaled: bool = False)
 def robot_left(ex: Execution, ctx: Context, inp: ScanInputs, robot_ready: bool) -> float:
     """The robot's remaining time in the level: its task in hand (inf: not known) and its
     tasks still waiting there, at nominal."""
-    rem = inp.robot_remaining if (ex.robot is not None or not robot_ready) else 0.0
-    return rem + sum(ctx.robot_time[t] for t in ex.schedule.level(Agent.ROBOT, ex.level))
+    return _robot_in_hand_left(ex, inp, robot_ready) + sum(
+        ctx.robot_time[t] for t in ex.schedule.level(Agent.ROBOT, ex.level))
+
+
+def _robot_in_hand_left(ex: Execution, inp: ScanInputs, robot_ready: bool) -> float:
+    """The robot's task in hand, what is left of it (inf: not known; 0: none)."""
+    return inp.robot_remaining if (ex.robot is not None or not robot_ready) else 0.0
 
 
 def reschedule_live(ex: Execution, ctx: Context, policy: SchedulerConfig = PAPER) -> bool:
@@ -128,10 +133,11 @@ def step(ex: Execution, ctx: Context, inp: ScanInputs, *, reschedule_on: bool = 
         if not inp.hold:
             ahead = mode in AHEAD
             both = lookahead and ahead  # no barrier left: no window needed
-            if lookahead and not _lookahead_risky(ex, ctx, inp, robot_ready):
-                ex = _went(ex, go_ahead(ex, ctx, Agent.HUMAN, None if both else
-                                        robot_left(ex, ctx, inp, robot_ready)),
-                           Agent.HUMAN, "lookahead", actions)
+            if lookahead:  # go_ahead's own checks first, the guard only on a move
+                new = go_ahead(ex, ctx, Agent.HUMAN,
+                               None if both else robot_left(ex, ctx, inp, robot_ready))
+                if new is not ex and not _lookahead_risky(ex, ctx, inp, robot_ready):
+                    ex = _went(ex, new, Agent.HUMAN, "lookahead", actions)
             if ahead and robot_ready:
                 ex = _went(ex, go_ahead(ex, ctx, Agent.ROBOT,
                                         None if both else t_res(ex, ctx, inp)),
@@ -158,11 +164,12 @@ def step(ex: Execution, ctx: Context, inp: ScanInputs, *, reschedule_on: bool = 
 
 def _lookahead_risky(ex: Execution, ctx: Context, inp: ScanInputs, robot_ready: bool) -> bool:
     """The human's next later task could make a failed robot task wait (policy_guard.py)."""
-    nxt = next_later(ex.schedule, Agent.HUMAN, ex.level)
-    if nxt is None or ex.human is not None:
+    if ex.human is not None:
         return False
-    rem = inp.robot_remaining if (ex.robot is not None or not robot_ready) else 0.0
-    return failure_would_wait(ex, ctx, nxt[1], nxt[0], rem)
+    nxt = next_later(ex.schedule, Agent.HUMAN, ex.level)
+    if nxt is None:
+        return False
+    return failure_would_wait(ex, ctx, nxt[1], nxt[0], _robot_in_hand_left(ex, inp, robot_ready))
 
 
 def _went(ex: Execution, new: Execution, agent: Agent, why: str, actions: list[Action]
