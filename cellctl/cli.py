@@ -7,11 +7,12 @@ Exit codes: 0 success, 1 a well-formed request with no answer (an infeasible job
 from __future__ import annotations
 
 import importlib
+import sys
 
 import click
 
 from cellctl import __version__, logs
-from cellctl.commands.common import json_errors
+from cellctl.commands.common import json_errors, print_json
 
 # Modules in cellctl.commands; each defines COMMANDS, a list of click commands.
 COMMAND_MODULES = (
@@ -42,4 +43,16 @@ for _name in COMMAND_MODULES:
 
 
 def main() -> None:
-    cli()
+    """click's own bad-option errors (exit 2) are JSON on stdout too under --json (§6), as
+    the commands' own are (common.fail_input)."""
+    try:
+        rc = cli.main(standalone_mode=False)
+    except click.ClickException as e:
+        e.show()
+        if "--json" in sys.argv[1:]:
+            print_json({"status": "error", "error": e.format_message()})
+        sys.exit(e.exit_code)
+    except click.Abort:
+        click.echo("Aborted!", err=True)
+        sys.exit(1)
+    sys.exit(rc if isinstance(rc, int) else 0)

@@ -184,6 +184,8 @@ class PanelNode:
             return
         arb, data = msg.arbitration_id, bytes(msg.data)
         if arb == self.codec.sdo_request_id:
+            if self.state == NodeState.STOPPED:  # CiA 301: stopped, a node takes NMT only
+                return
             if len(data) < SDO_LENGTH:
                 self.log.malformed += 1
                 return

@@ -193,7 +193,7 @@ class RobotProgram(UrStates):
         self._status(ur.Status.BUSY, program, ur.Fault.NONE)
         self.regs[ur.PROGRESS] = 0
         log.info("program started", seq=seq, program=program, task=task, job=job)
-        if self._fail_next is not None and self._matches(self._fail_next, task):
+        if self._fail_next is not None and self._matches(self._fail_next, task, job):
             self._arm_fail(self._fail_next, 0.0)
             self._fail_next = None
         if self.listener is not None:
@@ -236,7 +236,10 @@ class RobotProgram(UrStates):
             self._end_run(ur.Status.ABORTED, 0, cut=why)
 
     def _started(self) -> None:
-        """The script's start-up: a STATUS left busy by a stop becomes aborted."""
+        """The script's start-up: a STATUS left busy by a stop becomes aborted, and the
+        ACK_SEQ before the last take is forgotten (the script starts with prev_ack = ACK_SEQ:
+        it keeps no more across a restart, so neither does its model)."""
+        self._prev_ack = self.regs[ur.ACK_SEQ]
         if self.regs[ur.STATUS] == ur.Status.BUSY:
             self._status(ur.Status.ABORTED, self.regs[ur.STATUS_PROGRAM], ur.Fault.NONE)
             log.info("program started: the task cut last time is aborted",
@@ -285,7 +288,7 @@ class RobotProgram(UrStates):
         that matches) fails, or a safety stop (cleared `clears` later by the person)."""
         log.info("scenario event", message=e.message, task=e.task, job=e.job)
         if e.message == "fail":
-            if self.run is not None and self._matches(e, self.run.task):
+            if self.run is not None and self._matches(e, self.run.task, self.run.job):
                 self._arm_fail(e, self.run.elapsed)
             else:
                 self._fail_next = e
@@ -305,8 +308,9 @@ class RobotProgram(UrStates):
         return min(times) if times else None
 
     @staticmethod
-    def _matches(e: ScenarioEvent, task: str | None) -> bool:
-        return e.task is None or e.task == task
+    def _matches(e: ScenarioEvent, task: str | None, job: str | None) -> bool:
+        """The event is for this task (any, if it names none) of its own job only."""
+        return (e.task is None or e.task == task) and (e.job is None or e.job == job)
 
     def _arm_fail(self, e: ScenarioEvent, at_elapsed: float) -> None:
         assert self.run is not None

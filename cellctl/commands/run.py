@@ -61,7 +61,7 @@ def run(cell: str, speed: float, exit_after_shift: bool, startup_timeout: float,
         fail_input(f"--speed must be > 0, got {speed}")
     if "path" not in (c.journal or {}):
         fail_input(f"{cell}: journal.path: missing (where the journal is kept)")
-    from cellctl.runtime.controller import Controller, StartupError
+    from cellctl.runtime.controller import Controller, StartupError, StoppedAtStartup
     from cellctl.runtime.journal import Journal, JournalError
     from cellctl.runtime.notify import Notifier, Watchdog
 
@@ -114,6 +114,10 @@ def run(cell: str, speed: float, exit_after_shift: bool, startup_timeout: float,
             ctl.start(startup_timeout, check, tick=lambda: watchdog.kick(True))
         except StartupError as e:
             fail_input(str(e))
+        except StoppedAtStartup as e:  # nothing commanded yet: the robot is as it was
+            notify.stopping("stopped before the shift started")
+            say(f"{e} (SIGTERM): nothing started, journal flushed")
+            sys.exit(0)
         ctl.on_scan.append(_status_hook(ctl, notify, watchdog))
         say("running the shift")
         result = ctl.run()

@@ -393,6 +393,8 @@ def _shift(ck: Checker, raw: Any, jobs: Mapping[str, Job], declared: set[str]
     raw = ck.table(raw, "shift")
     ck.keys(raw, _SHIFT_KEYS, "shift")
     names = ck.names(raw, "jobs", "shift")
+    if "jobs" in raw and not names and isinstance(raw["jobs"], list):
+        ck.bad("shift.jobs", "is empty: a shift needs at least one job")
     for n in names:
         if n not in jobs and n not in declared:  # a broken job is reported where it is
             ck.bad("shift.jobs", f"names an unknown job {n!r}")

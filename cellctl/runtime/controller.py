@@ -46,6 +46,10 @@ class StartupError(Exception):
     """A start-up check did not pass in time; the message is the one-line reason."""
 
 
+class StoppedAtStartup(Exception):
+    """SIGTERM came while the start-up checks were waited for: nothing was started."""
+
+
 def wall_speed_cell(cell: Cell, speed: float) -> Cell:
     """The cell with its scan period stretched by the clock's speed: a scan keeps its wall
     time for the wires at any speed."""
@@ -121,6 +125,8 @@ class Controller:
             why = check()
             told = None
             while why is not None and time.monotonic() < deadline:
+                if self.runner.stopping is not None:  # SIGTERM: the service is stopped
+                    raise StoppedAtStartup(f"stopped while waiting for: {name}: {why}")
                 if why != told:
                     report(f"waiting: {name}", False, why)
                     told = why

@@ -231,3 +231,22 @@ def test_diagram_without_argument_prints_markdown_with_three_mermaid_blocks():
         "## human chart", "## robot chart", "## cell chart"]
     assert lines.count("```mermaid") == 3 and lines.count("```") == 3
     assert not res.output.startswith("---")  # not a bare Mermaid document
+
+
+@pytest.mark.parametrize("args", [
+    ["plan", "{cell}", "--job", "J1", "--elapsed", "-1", "--json"],  # out of range
+    ["plan", "{cell}", "--json"],  # a required option missing
+    ["sim", "{cell}", "--speed", "abc", "--json"],  # not a number
+])
+def test_a_bad_option_under_json_is_json_on_stdout_and_exit_2(args: list[str]) -> None:
+    """DESIGN §6: under --json a bad-input error is JSON on stdout too, click's own too."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    cell = str(Path(__file__).resolve().parents[2] / "examples" / "paper_cell.toml")
+    r = subprocess.run([sys.executable, "-m", "cellctl", *[a.format(cell=cell) for a in args]],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2, r.stderr
+    assert json.loads(r.stdout)["error"]

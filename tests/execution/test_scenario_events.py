@@ -93,3 +93,23 @@ def test_a_trigger_that_never_came_is_recorded_with_its_task(examples, tmp_path)
     assert "fault" in j1
     (u,) = j1["unfired"]
     assert u["when"] == {"after_done": "T9"} and "T9 was never done" in u["reason"]
+
+
+def test_a_robot_failure_of_one_job_never_fires_in_the_next(tmp_path) -> None:
+    """DESIGN §5: an event names its job. J1's T3 is done by 30 s, so the failure finds no
+    T3 to fail in J1; J2's T3 must not fail in its place."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    scen = tmp_path / "fail.toml"
+    scen.write_text('[[events]]\njob = "J1"\nwhen = { at = 30.0 }\nsource = "robot"\n'
+                    'message = "fail"\ntask = "T3"\n')
+    cell = Path(__file__).resolve().parents[2] / "examples" / "paper_cell.toml"
+    r = subprocess.run([sys.executable, "-m", "cellctl", "sim", str(cell), "--scenario",
+                        str(scen), "--json"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    jobs = json.loads(r.stdout)["jobs"]
+    assert [j["job"] for j in jobs] == ["J1", "J2"]
+    assert not [e for j in jobs for e in j["timeline"] if e["outcome"] == "failed"]

@@ -182,3 +182,12 @@ def test_not_utf8_is_a_clean_error(tmp_path: Path) -> None:
     with pytest.raises(CellFileError) as e:
         load_cell(p)
     assert str(p) in str(e.value) and "not UTF-8" in str(e.value)
+
+
+def test_an_empty_shift_is_named_and_refused(tmp_path: Path) -> None:
+    p = tmp_path / "c.toml"
+    p.write_text('[tasks.T1]\nhuman = { time = 5.0, cost = 0.5 }\n[jobs.J1]\ntasks = ["T1"]\n'
+                 '[shift]\njobs = []\n')
+    with pytest.raises(CellFileError) as e:
+        load_cell(p)
+    assert "shift.jobs" in str(e.value) and "c.toml" in str(e.value)

@@ -140,3 +140,30 @@ def test_a_failed_start_leaves_the_journal_as_it_was(tmp_path: Path, dead_ports)
     assert recs == []
     p = _run(cell, "--startup-timeout", "1")
     assert "resuming" not in p.stderr
+
+
+def test_sigterm_while_waiting_for_the_robot_stops_with_exit_0(tmp_path: Path,
+                                                               dead_ports) -> None:
+    """The unit waits for ever (`--startup-timeout 0`): `systemctl stop` then must not hang
+    until its SIGKILL (DESIGN §8: SIGTERM ... exit 0); nothing was commanded."""
+    import signal
+    import threading
+
+    cell = wired_cell_file(tmp_path / "cell.toml", dead_ports, tmp_path / "j.sqlite")
+    p = subprocess.Popen([sys.executable, "-m", "cellctl", "run", str(cell),
+                          "--startup-timeout", "0"], stderr=subprocess.PIPE, text=True)
+    guard = threading.Timer(60, p.kill)  # a hang guard: the test's, not the controller's
+    guard.start()
+    try:
+        for line in p.stderr:  # ends when the process does (the guard kills a hung one)
+            if "waiting: Modbus reachable" in line:
+                break
+        p.send_signal(signal.SIGTERM)
+        rest = p.communicate(timeout=30)[1]
+        assert p.returncode == 0, rest[-2000:]
+        assert "nothing started" in rest
+    finally:
+        guard.cancel()
+        if p.poll() is None:
+            p.kill()
+            p.wait()
