@@ -260,7 +260,8 @@ class PanelDriver:
             self._reply(r)
             self._answered(r, "not answered in time")
         self._supervise(now)
-        if (self.panel_state is not None and self.panel_state != NodeState.OPERATIONAL
+        if (self.panel_state is not None and self.panel_state not in (
+                NodeState.OPERATIONAL, NodeState.STOPPED)
                 and self.online and now - self._last_nmt >= NMT_RETRY_S):
             self._nmt_start(now)
         elif not self.online and self.link.up and now - self._last_nmt >= NMT_SILENT_RETRY_S:
@@ -337,6 +338,10 @@ class PanelDriver:
                 self._resend()
             return
         self._operational = False
+        if state == NodeState.STOPPED:  # §7.2 starts a booted or pre-operational node only: a
+            if before != state:  # stop came from another NMT master (a service tool): kept
+                self.log.warning("panel stopped by NMT: not started again", node=self.codec.node)
+            return
         if state == NodeState.BOOT or before in (None, NodeState.BOOT):
             self._configure()
         if state == NodeState.BOOT or before != state or now - self._last_nmt >= NMT_RETRY_S:
