@@ -194,3 +194,26 @@ def test_a_quiet_node_that_booted_before_the_controller_is_started(hub: Any) -> 
     finally:
         d.close()
         panel.close()
+
+
+def test_a_panel_stopped_by_another_nmt_master_is_not_started_again(hub: Any) -> None:
+    """§7.2: the controller starts a booted or pre-operational node; a stop (0x04) that a
+    service tool sent is the panel's state to keep, not one to undo every 0.5 s."""
+    port = hub.info["port"]
+    panel = StockPanel(port)
+    d = driver_for(port)
+    events: list[PanelEvent] = []
+    try:
+        assert pump(d, events, lambda: d.counters["opens"] == 1)
+        time.sleep(0.1)  # the hub lets a client join a moment after its `< ok >`
+        panel.boot()
+        assert pump(d, events, lambda: panel.operational and d.status.state == 0x05)
+        panel.node.nmt.state = "STOPPED"
+        assert pump(d, events, lambda: d.status.state == 0x04)
+        starts = d.counters["nmt_starts"]
+        pump(d, events, lambda: False, timeout=1.6)  # over three NMT retry periods
+        assert panel.node.nmt.state == "STOPPED"
+        assert d.counters["nmt_starts"] == starts
+    finally:
+        d.close()
+        panel.close()
