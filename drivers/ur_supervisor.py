@@ -222,9 +222,7 @@ class DashboardSupervisor:
         if st.playing:
             return (None if st.is_program(p.program) else
                     f"stop {st.program!r} and play {p.program!r}"), False
-        if not p.autoplay or p.program is None or (
-                st.state == "PAUSED" and not st.is_program(p.program)):  # no program named:
-            # nothing to press play on (§7.1: it never plays anything else)
+        if not p.autoplay or (st.state == "PAUSED" and not st.is_program(p.program)):
             return f"press play on the pendant ({st.program!r} is {st.state})", False
         return None, await self._play(st)
 

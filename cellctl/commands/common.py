@@ -37,7 +37,7 @@ def fail_input(message: str, error: InputFileError | None = None) -> NoReturn:
         out["error"] = lines[0]  # every command's bad input says it here (§6), a plan's too
         if "reason" in out:  # a plan's JSON also says why in its own key, "reason"
             out["reason"] = "; ".join(lines)
-        if error is not None:  # the file and key path of each problem (§4)
+        elif error is not None:
             out["problems"] = [{"file": error.path, "key": p.key, "message": p.message}
                                for p in error.problems]
         print_json(out)
