@@ -124,9 +124,9 @@ def session(quick: bool, cache: bool = True) -> dict[str, Any]:
     """One live run over the buses (`cache`: the figures of an earlier run, if any)."""
     if cache and quick in _cache:
         return _cache[quick]
-    from cellctl.runtime.buscell import _Proc
-    from cellctl.runtime.controller import Controller
-    from cellctl.runtime.journal import Journal
+    from cellctl.runtime.service.controller import Controller
+    from cellctl.runtime.service.journal import Journal
+    from cellctl.runtime.sim.buscell import _Proc
 
     n = 6 if quick else 20
     tmp = tempfile.TemporaryDirectory(prefix="cellctl-bench-bus-")

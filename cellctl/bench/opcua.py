@@ -25,11 +25,11 @@ from cellctl.core.assignment.solve import solve_job
 from cellctl.core.cellfile import load_cell
 from cellctl.core.scenario import NOMINAL
 from cellctl.examples import PAPER_CELL  # noqa: E402 - package data, also in a wheel
-from cellctl.runtime.clock import RealClock
-from cellctl.runtime.scan import ScanRunner
-from cellctl.runtime.simulate import fixed_planner, milp_planner
-from cellctl.runtime.simworld import SimWorld
-from cellctl.runtime.simwrist import sim_monitor
+from cellctl.runtime.scan.clock import RealClock
+from cellctl.runtime.scan.loop import ScanRunner
+from cellctl.runtime.sim.simulate import fixed_planner, milp_planner
+from cellctl.runtime.sim.world import SimWorld
+from cellctl.runtime.sim.wrist import sim_monitor
 
 CLIENTS = 5
 
@@ -53,10 +53,10 @@ def _jitter_ms(r: ScanRunner) -> float:
 
 def run(quick: bool) -> dict:
     from cellctl.commands.opcua import sim_config
-    from cellctl.runtime.cell_snapshot import SnapshotBoard
-    from cellctl.runtime.mes import PlantInbox
-    from cellctl.runtime.opcua_server import PlantServer
-    from cellctl.runtime.publish import SnapshotPublisher
+    from cellctl.runtime.faces.cell_snapshot import SnapshotBoard
+    from cellctl.runtime.faces.mes import PlantInbox
+    from cellctl.runtime.faces.opcua_server import PlantServer
+    from cellctl.runtime.faces.publish import SnapshotPublisher
 
     cell = load_cell(PAPER_CELL)
     seconds = 3.0 if quick else 10.0

@@ -18,11 +18,11 @@ from cellctl.core.assignment.solve import solve_job
 from cellctl.core.cellfile import load_cell
 from cellctl.core.scenario import NOMINAL
 from cellctl.examples import PAPER_CELL  # noqa: E402 - package data, also in a wheel
-from cellctl.runtime.clock import RealClock
-from cellctl.runtime.scan import ScanRunner
-from cellctl.runtime.simulate import fixed_planner, milp_planner
-from cellctl.runtime.simworld import SimWorld
-from cellctl.runtime.simwrist import sim_monitor
+from cellctl.runtime.scan.clock import RealClock
+from cellctl.runtime.scan.loop import ScanRunner
+from cellctl.runtime.sim.simulate import fixed_planner, milp_planner
+from cellctl.runtime.sim.world import SimWorld
+from cellctl.runtime.sim.wrist import sim_monitor
 
 
 def run(quick: bool) -> dict:

@@ -18,8 +18,8 @@ from typing import Any
 
 import aiohttp
 
-from cellctl.runtime.screen import ScreenServer
-from cellctl.runtime.screen_state import ScreenState
+from cellctl.runtime.faces.screen import ScreenServer
+from cellctl.runtime.faces.screen_state import ScreenState
 
 PERIOD_S = 0.01
 

@@ -23,14 +23,14 @@ from typing import Any
 from cellctl.core.cellfile import parse_cell
 from cellctl.core.scenario import parse_scenario
 from cellctl.examples import PAPER_CELL
-from cellctl.runtime.journal import Journal
-from cellctl.runtime.journal_writer import DELAY_ENV, JournalWriter
-from cellctl.runtime.record import Recorder, to_record
-from cellctl.runtime.resume import resume_point
-from cellctl.runtime.scan import ScanRunner
-from cellctl.runtime.simulate import milp_planner
-from cellctl.runtime.simworld import SimWorld
-from cellctl.runtime.simwrist import sim_monitor
+from cellctl.runtime.scan.loop import ScanRunner
+from cellctl.runtime.service.journal import Journal
+from cellctl.runtime.service.journal_writer import DELAY_ENV, JournalWriter
+from cellctl.runtime.service.record import Recorder, to_record
+from cellctl.runtime.service.resume import resume_point
+from cellctl.runtime.sim.simulate import milp_planner
+from cellctl.runtime.sim.world import SimWorld
+from cellctl.runtime.sim.wrist import sim_monitor
 
 HOUR = 3600.0
 SLOW_DISK_MS = 50.0
@@ -119,7 +119,7 @@ def run(quick: bool) -> dict[str, Any]:
 
 
 def _clock() -> Any:
-    from cellctl.runtime.clock import VirtualClock
+    from cellctl.runtime.scan.clock import VirtualClock
 
     return VirtualClock()
 

@@ -13,8 +13,8 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from cellctl.runtime import study
-from cellctl.runtime.study_executor import run_on_dask
+from cellctl.study import runner as study
+from cellctl.study.executor import run_on_dask
 
 WORKERS = 2
 

@@ -60,7 +60,7 @@ STUDY_SCAN_MS = 50.0
 def demo(speed: float | None, quick: bool, shifts: int | None, out_dir: str,
          as_json: bool, screen_port: int | None, opcua_port: int | None) -> None:
     """Run the paper's cell and scenarios over the simulated buses and write a report."""
-    from cellctl.runtime.buscell import BusCellError, run_shift
+    from cellctl.runtime.sim.buscell import BusCellError, run_shift
 
     json_errors(as_json)
     paper = EXAMPLES / "paper_cell.toml"
@@ -79,8 +79,8 @@ def demo(speed: float | None, quick: bool, shifts: int | None, out_dir: str,
     board = server = None
     if opcua_port is not None:  # one server over the runs, each run's snapshot on its board
         from cellctl.commands.opcua import sim_config, start_server
-        from cellctl.runtime.cell_snapshot import SnapshotBoard
-        from cellctl.runtime.mes import PlantInbox
+        from cellctl.runtime.faces.cell_snapshot import SnapshotBoard
+        from cellctl.runtime.faces.mes import PlantInbox
 
         board = SnapshotBoard()
         server = start_server(cell, board, PlantInbox(), sim_config(cell, opcua_port))
@@ -134,8 +134,8 @@ def _live(view: LiveView) -> Any:
 def _study(cell: Any, shifts: int, out: Path) -> dict[str, Any]:
     """Paired virtual-time shifts of the paper's cell, humans slower than nominal."""
     from cellctl.report.study_charts import draw_group
-    from cellctl.runtime.study import default_jobs, run_units, units
-    from cellctl.runtime.study_report import aggregate
+    from cellctl.study.runner import default_jobs, run_units, units
+    from cellctl.study.summary import aggregate
 
     todo = units(["cell"], shifts, 0, [STUDY_FAMILY], list(STUDY_POLICIES), STUDY_SCAN_MS)
     records = sorted(run_units(cell, todo, min(default_jobs(), 2)), key=lambda r: r["index"])

@@ -31,9 +31,9 @@ def _beside(cell: Cell, raw: str) -> Path:
 
 def server_config(cell: Cell, journal_path: Path | None) -> Any:
     """The server's configuration from `[opcua]`; bad input exits 2 with the reason."""
-    from cellctl.runtime.journal import cell_digest
-    from cellctl.runtime.opcua_server import ServerConfig
-    from cellctl.runtime.opcua_users import CellUsers, UsersFileError, load_users
+    from cellctl.runtime.faces.opcua_server import ServerConfig
+    from cellctl.runtime.faces.opcua_users import CellUsers, UsersFileError, load_users
+    from cellctl.runtime.service.journal import cell_digest
 
     t = cell.opcua or {}
     where = f"{cell.path or '<cell>'}: opcua"
@@ -68,9 +68,9 @@ def server_config(cell: Cell, journal_path: Path | None) -> Any:
 
 def sim_config(cell: Cell, port: int) -> Any:
     """`--opcua PORT` of sim and demo: 127.0.0.1, an anonymous observer, no users."""
-    from cellctl.runtime.journal import cell_digest
-    from cellctl.runtime.opcua_server import ServerConfig
-    from cellctl.runtime.opcua_users import CellUsers
+    from cellctl.runtime.faces.opcua_server import ServerConfig
+    from cellctl.runtime.faces.opcua_users import CellUsers
+    from cellctl.runtime.service.journal import cell_digest
 
     t = cell.opcua or {}
     pki = _beside(cell, str(t["pki"])) if "pki" in t else _state_dir() / "pki"
@@ -86,7 +86,7 @@ def _state_dir() -> Path:
 
 def start_server(cell: Cell, board: Any, inbox: Any, config: Any) -> Any:
     """The server up (its thread started, the endpoint bound), or exit 2 with the reason."""
-    from cellctl.runtime.opcua_server import OpcuaError, PlantServer
+    from cellctl.runtime.faces.opcua_server import OpcuaError, PlantServer
 
     server = PlantServer(cell, board, inbox, config)
     try:
@@ -105,7 +105,7 @@ def start_server(cell: Cell, board: Any, inbox: Any, config: Any) -> Any:
               help="observer: browse, read, subscribe; operator: also the methods.")
 def opcua_user(file: str, name: str, role: str) -> None:
     """Add or replace user NAME of the OPC UA server in FILE (the password from stdin)."""
-    from cellctl.runtime.opcua_users import UsersFileError, save_user
+    from cellctl.runtime.faces.opcua_users import UsersFileError, save_user
 
     if not name or any(c in name for c in '"\\\n'):
         fail_input(f"user name {name!r}: must be non-empty, without quotes or backslashes")

@@ -60,9 +60,9 @@ def run(cell: str, speed: float, exit_after_shift: bool, startup_timeout: float,
         fail_input(f"--speed must be > 0, got {speed}")
     if "path" not in (c.journal or {}):
         fail_input(f"{cell}: journal.path: missing (where the journal is kept)")
-    from cellctl.runtime.controller import Controller, StartupError, StoppedAtStartup
-    from cellctl.runtime.journal import Journal, JournalError
-    from cellctl.runtime.notify import Notifier, Watchdog
+    from cellctl.runtime.service.controller import Controller, StartupError, StoppedAtStartup
+    from cellctl.runtime.service.journal import Journal, JournalError
+    from cellctl.runtime.service.notify import Notifier, Watchdog
 
     plant = None
     if c.opcua is not None:  # checked before anything is opened (exit 2, nothing written)
@@ -80,7 +80,7 @@ def run(cell: str, speed: float, exit_after_shift: bool, startup_timeout: float,
         click.echo(f"cellctl run: {text}", err=True)
         notify.status(text)
 
-    from cellctl.runtime.screen import ScreenConfigError
+    from cellctl.runtime.faces.screen import ScreenConfigError
 
     try:
         ctl = Controller(c, speed=speed, journal=journal, reschedule=not no_reschedule)
@@ -220,8 +220,8 @@ def report(journal: str, as_json: bool, out_dir: str | None, cell_path: str | No
     json_errors(as_json)
     from cellctl.commands.sim import _summary
     from cellctl.report import write_report
-    from cellctl.runtime.journal import JournalError, read_journal
-    from cellctl.runtime.record import Recorder
+    from cellctl.runtime.service.journal import JournalError, read_journal
+    from cellctl.runtime.service.record import Recorder
 
     try:
         meta, records = read_journal(journal, shift, check=True)

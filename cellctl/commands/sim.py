@@ -23,8 +23,8 @@ from cellctl.commands.common import (
 )
 from cellctl.core.model import Cell, JobQualityState, Plan
 from cellctl.report import write_report
-from cellctl.runtime.clock import AcceleratedClock, Clock, VirtualClock
-from cellctl.runtime.simulate import milp_planner, simulate
+from cellctl.runtime.scan.clock import AcceleratedClock, Clock, VirtualClock
+from cellctl.runtime.sim.simulate import milp_planner, simulate
 
 
 def _planner(cell: Cell, job: str, state: JobQualityState) -> Plan:
@@ -80,7 +80,7 @@ def sim(cell: str, scenario_path: str | None, no_reschedule: bool, virtual_time:
     clock: Clock = VirtualClock() if speed is None else AcceleratedClock(speed)
     screen = None
     if screen_port is not None:
-        from cellctl.runtime.screen import ScreenConfigError, ScreenServer
+        from cellctl.runtime.faces.screen import ScreenConfigError, ScreenServer
 
         screen = ScreenServer("127.0.0.1", screen_port)
         try:
@@ -111,15 +111,15 @@ class _Face:
 
     def __init__(self, cell: Cell, port: int) -> None:
         from cellctl.commands.opcua import sim_config, start_server
-        from cellctl.runtime.cell_snapshot import SnapshotBoard
-        from cellctl.runtime.mes import PlantInbox
+        from cellctl.runtime.faces.cell_snapshot import SnapshotBoard
+        from cellctl.runtime.faces.mes import PlantInbox
 
         self.board, self.inbox = SnapshotBoard(), PlantInbox()
         self.server = start_server(cell, self.board, self.inbox, sim_config(cell, port))
 
     def attach(self, runner: Any) -> None:
-        from cellctl.runtime.mes import PlantDesk
-        from cellctl.runtime.publish import SnapshotPublisher
+        from cellctl.runtime.faces.mes import PlantDesk
+        from cellctl.runtime.faces.publish import SnapshotPublisher
 
         runner.inbox, runner.desk = self.inbox, PlantDesk(runner)
         SnapshotPublisher(runner, self.board)

@@ -19,8 +19,11 @@ import click
 from cellctl.commands.common import cell_or_exit, fail_input, json_errors, print_json
 from cellctl.core.model import Cell
 from cellctl.report.study_charts import draw_fits, draw_study
-from cellctl.runtime.journal import JournalError
-from cellctl.runtime.study import (
+from cellctl.runtime.service.journal import JournalError
+from cellctl.study.executor import ExecutorError, check_executor, run_units_on
+from cellctl.study.families import FAMILIES
+from cellctl.study.fits import Fit, fit_durations, fits_json, journal_samples
+from cellctl.study.runner import (
     DEFAULT_POLICIES,
     KINDS,
     check_families,
@@ -28,10 +31,7 @@ from cellctl.runtime.study import (
     parse_policy,
     units,
 )
-from cellctl.runtime.study_executor import ExecutorError, check_executor, run_units_on
-from cellctl.runtime.study_families import FAMILIES
-from cellctl.runtime.study_fits import Fit, fit_durations, fits_json, journal_samples
-from cellctl.runtime.study_report import aggregate, table, verdict
+from cellctl.study.summary import aggregate, table, verdict
 
 STUDY_SCAN_MS = 50.0
 

@@ -13,7 +13,7 @@ import pytest
 from cellctl.core.cellfile import load_cell
 from cellctl.report.gantt import draw_job, level_starts, moved, planned_at
 from cellctl.report.quality import points
-from cellctl.runtime.journal import Journal
+from cellctl.runtime.service.journal import Journal
 
 from .report_html import ReportPage, close
 

@@ -22,10 +22,10 @@ sys.path.insert(0, str(ROOT / "tests" / "service"))
 from cellrun import EXAMPLES, check_shift, finish, report, start_run  # noqa: E402
 from wired import wired_cell_file  # noqa: E402
 
-from cellctl.runtime.buscell import simulators  # noqa: E402
-from cellctl.runtime.journal import read_journal  # noqa: E402
-from cellctl.runtime.screen import ScreenServer  # noqa: E402
-from cellctl.runtime.screen_state import ScreenState  # noqa: E402
+from cellctl.runtime.faces.screen import ScreenServer  # noqa: E402
+from cellctl.runtime.faces.screen_state import ScreenState  # noqa: E402
+from cellctl.runtime.service.journal import read_journal  # noqa: E402
+from cellctl.runtime.sim.buscell import simulators  # noqa: E402
 from tests.demo.browser import chromium  # noqa: E402
 
 SPEED = 20.0

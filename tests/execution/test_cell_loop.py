@@ -14,7 +14,7 @@ from cellctl.core.cellfile import parse_cell
 from cellctl.core.model import Agent
 from cellctl.core.scheduler.dynamic import ScanInputs
 from cellctl.core.scheduler.execution import Message
-from cellctl.runtime.simulate import fixed_planner, simulate
+from cellctl.runtime.sim.simulate import fixed_planner, simulate
 from statecharts.cell import CellChart
 from statecharts.commands import CellFault, JobEnded
 

@@ -8,12 +8,12 @@ import logging
 import structlog
 from structlog.testing import capture_logs
 
-from cellctl.runtime.clock import VirtualClock
-from cellctl.runtime.image import snapshot_json
-from cellctl.runtime.scan import ScanRunner
-from cellctl.runtime.simulate import fixed_planner
-from cellctl.runtime.simworld import SimWorld
-from cellctl.runtime.simwrist import sim_monitor
+from cellctl.runtime.scan.clock import VirtualClock
+from cellctl.runtime.scan.image import snapshot_json
+from cellctl.runtime.scan.loop import ScanRunner
+from cellctl.runtime.sim.simulate import fixed_planner
+from cellctl.runtime.sim.world import SimWorld
+from cellctl.runtime.sim.wrist import sim_monitor
 from statecharts.human import HumanChart
 from statecharts.robot import RobotChart
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import pytest
 
-from cellctl.runtime.simulate import fixed_planner, simulate
+from cellctl.runtime.sim.simulate import fixed_planner, simulate
 
 ESTOP_AT_3 = {"events": [{"job": "J1", "when": {"at": 3.0}, "source": "robot",
                           "message": "emergency_stop"}]}

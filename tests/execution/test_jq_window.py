@@ -20,8 +20,8 @@ import pytest
 from cellctl.core.cellfile import parse_cell
 from cellctl.core.jobquality import HumanWork, update_state
 from cellctl.core.model import Cell, JobQualityState, MetricState
-from cellctl.runtime.record import state_from_json, state_to_json
-from cellctl.runtime.simulate import fixed_planner, simulate
+from cellctl.runtime.service.record import state_from_json, state_to_json
+from cellctl.runtime.sim.simulate import fixed_planner, simulate
 
 A = ([HumanWork("T7", 25), HumanWork("T8", 25), HumanWork("T5", 15), HumanWork("T9", 14)], 79.0)
 B = ([HumanWork("T5", 10)], 60.0)
@@ -123,13 +123,13 @@ def test_the_simulated_shift_uses_the_window(paper_cell, paper_j1, plan_of, scen
 def test_a_resumed_shift_keeps_the_window(paper_cell, paper_j1, plan_of, scenario_of):
     """The journal's records of a shift cut after J1's end: the resume point plans J2 from
     the same state the chart had, the window's jobs included."""
-    from cellctl.runtime.clock import VirtualClock
-    from cellctl.runtime.record import to_record
-    from cellctl.runtime.resume import resume_point
-    from cellctl.runtime.scan import ScanRunner
-    from cellctl.runtime.simulate import scenario_planner
-    from cellctl.runtime.simworld import SimWorld
-    from cellctl.runtime.simwrist import sim_monitor
+    from cellctl.runtime.scan.clock import VirtualClock
+    from cellctl.runtime.scan.loop import ScanRunner
+    from cellctl.runtime.service.record import to_record
+    from cellctl.runtime.service.resume import resume_point
+    from cellctl.runtime.sim.simulate import scenario_planner
+    from cellctl.runtime.sim.world import SimWorld
+    from cellctl.runtime.sim.wrist import sim_monitor
     from statecharts.commands import PlanJob
 
     cell = _windowed(paper_cell, 100.0)

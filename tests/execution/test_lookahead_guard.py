@@ -29,7 +29,7 @@ from cellctl.core.model import Cell, SchedulerConfig
 from cellctl.core.scheduler.execution import Execution, context
 from cellctl.core.scheduler.policy_guard import failure_would_wait
 from cellctl.core.scheduler.schedule import from_lists
-from cellctl.runtime.simulate import fixed_planner, simulate
+from cellctl.runtime.sim.simulate import fixed_planner, simulate
 
 GUARD_CELL: dict[str, Any] = {
     "cell": {"name": "guard", "scan_period_ms": 10},

@@ -14,7 +14,7 @@ import pytest
 from exec_cases import sibling
 
 from cellctl.core.model import SchedulerConfig
-from cellctl.runtime.simulate import fixed_planner, simulate
+from cellctl.runtime.sim.simulate import fixed_planner, simulate
 
 make_plan = sibling("conftest").make_plan
 

@@ -10,10 +10,10 @@ from pathlib import Path
 from typing import Any
 
 from cellctl.core.cellfile import load_cell
-from cellctl.runtime.cell_snapshot import SnapshotBoard
-from cellctl.runtime.mes import PlantDesk, PlantInbox, PlantRequest
-from cellctl.runtime.publish import SnapshotPublisher
-from cellctl.runtime.simulate import simulate
+from cellctl.runtime.faces.cell_snapshot import SnapshotBoard
+from cellctl.runtime.faces.mes import PlantDesk, PlantInbox, PlantRequest
+from cellctl.runtime.faces.publish import SnapshotPublisher
+from cellctl.runtime.sim.simulate import simulate
 from statecharts.commands import TaskStarted
 
 PAPER = Path(__file__).resolve().parents[2] / "examples" / "paper_cell.toml"

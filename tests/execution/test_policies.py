@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 
 from cellctl.core.model import Cell, Level, Plan, SchedulerConfig
 from cellctl.core.scenario import NOMINAL, Scenario
-from cellctl.runtime.simulate import fixed_planner, simulate
+from cellctl.runtime.sim.simulate import fixed_planner, simulate
 
 _check_invariants = sibling("test_properties")._check_invariants
 messages = sibling("test_properties_messages")

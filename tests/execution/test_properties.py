@@ -12,7 +12,7 @@ from hypothesis import HealthCheck, given, settings
 
 from cellctl.core.model import Agent, Cell, Plan
 from cellctl.core.scenario import Scenario
-from cellctl.runtime.simulate import fixed_planner, simulate
+from cellctl.runtime.sim.simulate import fixed_planner, simulate
 
 
 def _run(cell: Cell, plan: Plan, scenario: Scenario, reschedule: bool) -> dict[str, Any]:

@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 
 from cellctl.core.model import Agent, Cell, Plan
 from cellctl.core.scenario import Scenario, parse_scenario
-from cellctl.runtime.simulate import fixed_planner, simulate
+from cellctl.runtime.sim.simulate import fixed_planner, simulate
 
 HOME_S = 5.0  # the cell's default home_time
 

@@ -18,9 +18,9 @@ from exec_cases import sibling
 
 from cellctl.core.cellfile import parse_cell
 from cellctl.core.scenario import Scenario
-from cellctl.runtime.simulate import fixed_planner, simulate
-from cellctl.runtime.study import cached_planner
-from cellctl.runtime.study_families import shift_scenario, study_random_cell
+from cellctl.runtime.sim.simulate import fixed_planner, simulate
+from cellctl.study.families import shift_scenario, study_random_cell
+from cellctl.study.runner import cached_planner
 
 make_plan = sibling("conftest").make_plan
 SMALL = sibling("conftest").SMALL_CELL

@@ -19,7 +19,7 @@ from cellctl.core.scheduler.dynamic import ScanInputs, step
 from cellctl.core.scheduler.execution import Execution, Rescheduled, context
 from cellctl.core.scheduler.reschedule import robot_remaining
 from cellctl.core.scheduler.schedule import from_lists
-from cellctl.runtime.simulate import fixed_planner, simulate
+from cellctl.runtime.sim.simulate import fixed_planner, simulate
 
 T10 = {"robot": {"cost": 0.1, "time": 8, "program": 10}, "human": {"able": False},
        "after": ["T3"]}

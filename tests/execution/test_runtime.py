@@ -9,10 +9,10 @@ from __future__ import annotations
 
 import pytest
 
-from cellctl.runtime import clock as clock_mod
-from cellctl.runtime.clock import AcceleratedClock, VirtualClock
-from cellctl.runtime.simulate import fixed_planner, simulate
-from cellctl.runtime.timers import ScanTimers
+from cellctl.runtime.scan import clock as clock_mod
+from cellctl.runtime.scan.clock import AcceleratedClock, VirtualClock
+from cellctl.runtime.scan.timers import ScanTimers
+from cellctl.runtime.sim.simulate import fixed_planner, simulate
 
 
 class FakeTime:

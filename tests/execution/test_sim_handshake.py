@@ -9,7 +9,7 @@ and against the timeline's robot entries, never against the world's code.
 
 from __future__ import annotations
 
-from cellctl.runtime.simulate import fixed_planner, simulate
+from cellctl.runtime.sim.simulate import fixed_planner, simulate
 from drivers import ur_registers as ur
 
 

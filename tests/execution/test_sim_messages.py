@@ -10,7 +10,7 @@ import pytest
 
 from cellctl.core.cellfile import parse_cell
 from cellctl.core.scenario import load_scenario
-from cellctl.runtime.simulate import fixed_planner, simulate
+from cellctl.runtime.sim.simulate import fixed_planner, simulate
 from sim_bus.ur_states import OPERATOR_STEP_S, STATE_DELAY_S
 
 

@@ -18,8 +18,8 @@ from cellctl.cli import cli
 from cellctl.core.cellfile import load_cell
 from cellctl.core.monitoring.monitor import ProgressMonitor
 from cellctl.core.scenario import load_scenario
-from cellctl.runtime.simulate import simulate
-from cellctl.runtime.simwrist import WristMonitor
+from cellctl.runtime.sim.simulate import simulate
+from cellctl.runtime.sim.wrist import WristMonitor
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 SLOW = """

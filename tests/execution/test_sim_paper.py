@@ -10,7 +10,7 @@ import pytest
 
 from cellctl.core.jobquality import HumanWork, update_state
 from cellctl.core.model import JobQualityState, MetricState
-from cellctl.runtime.simulate import fixed_planner, milp_planner, simulate
+from cellctl.runtime.sim.simulate import fixed_planner, milp_planner, simulate
 
 
 def _entries(job, task=None, agent=None):

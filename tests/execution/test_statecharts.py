@@ -142,7 +142,7 @@ def test_events_raised_in_a_callback_are_queued():
 
 def test_a_chart_exception_puts_the_simulated_cell_in_fault(paper_cell, paper_j1, monkeypatch):
     """The hook turns a failing callback into ChartError; the runner faults the cell with it."""
-    from cellctl.runtime.simulate import fixed_planner, simulate
+    from cellctl.runtime.sim.simulate import fixed_planner, simulate
 
     def broken(self, event):
         raise RuntimeError("display driver unplugged")
@@ -156,7 +156,7 @@ def test_a_chart_exception_puts_the_simulated_cell_in_fault(paper_cell, paper_j1
 
 def test_a_whole_shift_logs_every_transition_with_job_level_task_agent(paper_cell, paper_j1,
                                                                        plan_of):
-    from cellctl.runtime.simulate import fixed_planner, simulate
+    from cellctl.runtime.sim.simulate import fixed_planner, simulate
 
     j2 = plan_of(paper_cell, "J2", [["T3"], ["T1", "T2"]], [["T4"], ["T5", "T6"]])
     structlog.configure(wrapper_class=structlog.make_filtering_bound_logger(logging.INFO))

@@ -14,10 +14,10 @@ from pathlib import Path
 import pytest
 
 from cellctl.core.cellfile import load_cell
-from cellctl.runtime import study
-from cellctl.runtime.study_bound import longest_path
-from cellctl.runtime.study_families import FAMILIES, shift_scenario, study_random_cell
-from cellctl.runtime.study_report import aggregate
+from cellctl.study import runner as study
+from cellctl.study.bound import longest_path
+from cellctl.study.families import FAMILIES, shift_scenario, study_random_cell
+from cellctl.study.summary import aggregate
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "examples" / "paper_cell.toml"
@@ -114,7 +114,7 @@ def test_aggregate_hand_worked():
     order bound: 10, 5, 0 (sum 15). fill vs off: -12, -3, +1 s, so it gains 14 s: it closes
     14/30 = 0.4667 of the gap, 14/15 = 0.9333 of the order gap, is slower on one shift, by
     1/100 = 1 % (within DESIGN §9's 2 %), and misses the 50 % target on this group."""
-    from cellctl.runtime.study_report import verdict
+    from cellctl.study.summary import verdict
 
     recs = [_hand_record(0, 100.0, 110.0, 120.0, 108.0),
             _hand_record(1, 90.0, 95.0, 100.0, 97.0),

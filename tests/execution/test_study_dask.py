@@ -15,8 +15,8 @@ import pytest
 
 distributed = pytest.importorskip("distributed")
 
-from cellctl.runtime import study  # noqa: E402
-from cellctl.runtime.study_executor import check_executor, run_on_dask  # noqa: E402
+from cellctl.study import runner as study  # noqa: E402
+from cellctl.study.executor import check_executor, run_on_dask  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "examples" / "paper_cell.toml"

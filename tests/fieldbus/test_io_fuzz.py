@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from hostile import HostileDashboard, HostileModbus  # noqa: E402
 
-from cellctl.runtime.robot_io import RobotPoller  # noqa: E402
+from cellctl.runtime.ports.robot_poller import RobotPoller  # noqa: E402
 from drivers.robot_modbus import ModbusRobot  # noqa: E402
 from drivers.wrist_stream import WristStream  # noqa: E402
 

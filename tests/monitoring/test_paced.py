@@ -12,7 +12,7 @@ from cellctl.core.cellfile import load_cell, parse_cell
 from cellctl.core.monitoring.remaining import OperatorPace, remaining
 from cellctl.core.scenario import Scenario
 from cellctl.monitoring import ElapsedMonitor, ProgressMonitor
-from cellctl.runtime.simulate import simulate
+from cellctl.runtime.sim.simulate import simulate
 
 
 def test_pace_is_the_geometric_mean_of_real_over_nominal() -> None:

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from cellctl.core.cellfile import load_cell
-from cellctl.runtime.journal import JournalError, read_journal
+from cellctl.runtime.service.journal import JournalError, read_journal
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = ROOT / "examples"

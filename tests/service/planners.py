@@ -19,7 +19,7 @@ def waits_for(gate: str, cell: Any, job: str, state: Any) -> Any:
     """Solves only once the file `gate` exists: the test holds the solve as long as it likes."""
     from pathlib import Path
 
-    from cellctl.runtime.planning import milp_or_error
+    from cellctl.runtime.service.planning import milp_or_error
 
     while not Path(gate).exists():
         time.sleep(0.01)

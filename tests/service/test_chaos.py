@@ -29,8 +29,8 @@ from cellrun import (  # noqa: E402
 from wired import wired_cell_file  # noqa: E402
 
 from cellctl.core.cellfile import load_cell  # noqa: E402
-from cellctl.runtime.buscell import simulators  # noqa: E402
-from cellctl.runtime.journal import JournalError, read_journal  # noqa: E402
+from cellctl.runtime.service.journal import JournalError, read_journal  # noqa: E402
+from cellctl.runtime.sim.buscell import simulators  # noqa: E402
 
 SPEED = 10.0
 KILLS = 20

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from types import SimpleNamespace
 
-from cellctl.runtime.downtime import WALL_CAP_S, downtime
+from cellctl.runtime.service.downtime import WALL_CAP_S, downtime
 
 
 def _journal(boot_id: str | None, last_boot: float | None, last_wall: float):

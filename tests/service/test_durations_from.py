@@ -17,8 +17,8 @@ from cellrun import ROOT, finish, start_run  # noqa: E402
 from wired import wired_cell_file  # noqa: E402
 
 from cellctl.core.cellfile import parse_cell  # noqa: E402
-from cellctl.runtime.buscell import simulators  # noqa: E402
-from cellctl.runtime.study_fits import fit_durations, journal_samples  # noqa: E402
+from cellctl.runtime.sim.buscell import simulators  # noqa: E402
+from cellctl.study.fits import fit_durations, journal_samples  # noqa: E402
 
 SPEED = 5.0  # a person's lag at the panel is wall time: 5 s of wall per task keeps it small
 H1 = 25.0  # the scenario's real human time (nominal 20)

@@ -9,7 +9,7 @@ from cellctl.core.assignment.solve import solve_job
 from cellctl.core.cellfile import load_cell
 from cellctl.core.scheduler.dynamic import ScanInputs
 from cellctl.core.scheduler.execution import Assign
-from cellctl.runtime.record import to_record
+from cellctl.runtime.service.record import to_record
 from statecharts.cell import CellChart
 from statecharts.commands import Directive, Held, Released
 

@@ -18,7 +18,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from wired import wired_cell_file  # noqa: E402
 
 from cellctl.core.cellfile import load_cell  # noqa: E402
-from cellctl.runtime.journal import Journal, read_journal  # noqa: E402
+from cellctl.runtime.service.journal import Journal, read_journal  # noqa: E402
 
 
 @pytest.fixture
@@ -101,7 +101,7 @@ def test_too_little_free_space_is_refused(tmp_path: Path, dead_ports) -> None:
 _CUT = """
 import os, sqlite3, sys
 from cellctl.core.cellfile import load_cell
-from cellctl.runtime.journal import Journal
+from cellctl.runtime.service.journal import Journal
 
 class Cut(sqlite3.Connection):
     def executemany(self, sql, rows):

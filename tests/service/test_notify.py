@@ -18,7 +18,7 @@ import pytest
 import structlog
 from structlog.testing import capture_logs
 
-from cellctl.runtime.notify import Notifier, Watchdog
+from cellctl.runtime.service.notify import Notifier, Watchdog
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -232,7 +232,7 @@ def test_a_full_socket_drops_messages_and_never_blocks(systemd) -> None:
 def test_the_process_environment_is_read_by_a_child(systemd) -> None:
     """As systemd starts it: NOTIFY_SOCKET and WATCHDOG_USEC in the environment, no arguments."""
     s, path = systemd
-    code = ("from cellctl.runtime.notify import Notifier, Watchdog\n"
+    code = ("from cellctl.runtime.service.notify import Notifier, Watchdog\n"
             "n = Notifier(); w = Watchdog(n, on_time=1)\n"
             "assert n.watchdog_interval_s == 4.0, n.watchdog_interval_s\n"
             "n.ready('up'); w.kick(True); n.stopping()\n")

@@ -30,8 +30,8 @@ from opcua_client import (  # noqa: E402
 )
 from wired import wired_cell_file  # noqa: E402
 
-from cellctl.runtime.buscell import simulators  # noqa: E402
-from cellctl.runtime.opcua_users import save_user  # noqa: E402
+from cellctl.runtime.faces.opcua_users import save_user  # noqa: E402
+from cellctl.runtime.sim.buscell import simulators  # noqa: E402
 
 SPEED = 25.0
 pytestmark = pytest.mark.timeout(300)

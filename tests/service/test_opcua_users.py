@@ -14,7 +14,7 @@ from click.testing import CliRunner
 
 from cellctl.cli import cli
 from cellctl.core.cellfile import load_cell
-from cellctl.runtime.opcua_users import CellUsers, check_password, load_users
+from cellctl.runtime.faces.opcua_users import CellUsers, check_password, load_users
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "paper_cell.toml"
 

@@ -15,7 +15,7 @@ import planners  # noqa: E402
 
 from cellctl.core.cellfile import load_cell  # noqa: E402
 from cellctl.core.model import JobQualityState  # noqa: E402
-from cellctl.runtime.planning import WorkerPlanning  # noqa: E402
+from cellctl.runtime.service.planning import WorkerPlanning  # noqa: E402
 
 CELL = Path(__file__).resolve().parents[2] / "examples" / "paper_cell.toml"
 

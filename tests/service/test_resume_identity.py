@@ -28,9 +28,9 @@ from wired import wired_cell_file  # noqa: E402
 
 from cellctl.core.cellfile import load_cell  # noqa: E402
 from cellctl.core.jobquality import initial_state  # noqa: E402
-from cellctl.runtime.buscell import simulators  # noqa: E402
-from cellctl.runtime.journal import Journal  # noqa: E402
-from cellctl.runtime.record import state_to_json  # noqa: E402
+from cellctl.runtime.service.journal import Journal  # noqa: E402
+from cellctl.runtime.service.record import state_to_json  # noqa: E402
+from cellctl.runtime.sim.buscell import simulators  # noqa: E402
 
 SPEED = 20.0
 pytestmark = pytest.mark.timeout(400)

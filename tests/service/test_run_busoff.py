@@ -20,8 +20,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from cellrun import EXAMPLES, check_shift, finish, start_run, wait_journal  # noqa: E402
 from wired import wired_cell_file  # noqa: E402
 
-from cellctl.runtime.buscell import simulators  # noqa: E402
-from cellctl.runtime.journal import read_journal  # noqa: E402
+from cellctl.runtime.service.journal import read_journal  # noqa: E402
+from cellctl.runtime.sim.buscell import simulators  # noqa: E402
 
 SPEED = 20.0
 pytestmark = pytest.mark.timeout(300)

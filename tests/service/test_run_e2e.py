@@ -26,7 +26,7 @@ from cellrun import (  # noqa: E402
 )
 from wired import wired_cell_file  # noqa: E402
 
-from cellctl.runtime.buscell import simulators  # noqa: E402
+from cellctl.runtime.sim.buscell import simulators  # noqa: E402
 
 SPEED = 20.0
 pytestmark = pytest.mark.timeout(600)
@@ -152,7 +152,7 @@ def test_run_survives_kill9_and_resumes(tmp_path: Path, moment) -> None:
     check_shift(result, cell)
     check_no_program_twice(robot_log, cell)
     # job quality carries on: J2 was planned from J1's real values
-    _, recs = __import__("cellctl.runtime.journal", fromlist=["x"]).read_journal(journal)
+    _, recs = __import__("cellctl.runtime.service.journal", fromlist=["x"]).read_journal(journal)
     ended = [r for r in recs if r["kind"] == "job_ended"]
     asked = [r for r in recs if r["kind"] == "plan_asked" and r["position"] == 2]
     assert asked and asked[-1]["state"] == ended[0]["state"]
@@ -166,7 +166,7 @@ def test_sigterm_leaves_the_robot_safe_and_the_shift_resumable(tmp_path: Path,
 
     from cellrun import programs_run
 
-    from cellctl.runtime.journal import read_journal
+    from cellctl.runtime.service.journal import read_journal
 
     cm, robot_log = _setup(tmp_path, "t5_slow.toml")
     with cm as ports:

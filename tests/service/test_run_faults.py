@@ -29,7 +29,7 @@ from cellrun import (  # noqa: E402
 )
 from wired import wired_cell_file  # noqa: E402
 
-from cellctl.runtime.buscell import _Proc, simulators  # noqa: E402
+from cellctl.runtime.sim.buscell import _Proc, simulators  # noqa: E402
 
 SPEED = 20.0
 pytestmark = pytest.mark.timeout(600)
@@ -121,7 +121,7 @@ def _shift(tmp: Path, scenario: Path, during) -> dict:
     assert listener.heard > 20
     if not extra.get("hub_restarted"):
         assert listener.gap_max <= HEARTBEAT_GAP_MAX_S, listener.gap_max
-    result["_records"] = __import__("cellctl.runtime.journal",
+    result["_records"] = __import__("cellctl.runtime.service.journal",
                                     fromlist=["x"]).read_journal(journal)[1]
     return result
 

@@ -13,7 +13,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from wired import EXAMPLE, wired_cell_file  # noqa: E402
 
 from cellctl.core.cellfile import load_cell  # noqa: E402
-from cellctl.runtime.journal import Journal  # noqa: E402
+from cellctl.runtime.service.journal import Journal  # noqa: E402
 
 
 def _run(cell: Path, *extra: str, timeout: float = 60) -> subprocess.CompletedProcess:
@@ -134,7 +134,7 @@ def test_a_failed_start_leaves_the_journal_as_it_was(tmp_path: Path, dead_ports)
     journal = tmp_path / "j.sqlite"
     cell = wired_cell_file(tmp_path / "cell.toml", dead_ports, journal)
     _one_line_exit2(_run(cell, "--startup-timeout", "1", "--new-shift"), "Modbus reachable")
-    from cellctl.runtime.journal import read_journal
+    from cellctl.runtime.service.journal import read_journal
 
     _, recs = read_journal(journal)
     assert recs == []

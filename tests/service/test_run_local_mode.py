@@ -22,8 +22,8 @@ from cellrun import (  # noqa: E402
 )
 from wired import wired_cell_file  # noqa: E402
 
-from cellctl.runtime.buscell import simulators  # noqa: E402
-from cellctl.runtime.journal import read_journal  # noqa: E402
+from cellctl.runtime.service.journal import read_journal  # noqa: E402
+from cellctl.runtime.sim.buscell import simulators  # noqa: E402
 
 SPEED = 20.0
 pytestmark = pytest.mark.timeout(600)

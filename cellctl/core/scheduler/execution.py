@@ -18,7 +18,7 @@ from cellctl.core.scheduler.schedule import Preds, Schedule, precedences
 class ReplyCode(IntEnum):
     """The answer's code, in the panel's vocabulary (DESIGN §7.2, byte 4 of the reply frame):
     the core may not import the driver's `ReplyResult`, so the two enums carry the same names
-    and values and the panel boundary (runtime/busworld.py) maps one to the other by name."""
+    and values and the panel boundary (runtime/ports/bus_world.py) maps one to the other by name."""
 
     ACCEPTED = 0
     UNKNOWN_TASK = 1

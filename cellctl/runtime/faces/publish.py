@@ -1,0 +1,159 @@
+"""The scan's side of the snapshot: after each scan, the cell as one `CellSnapshot`.
+
+`SnapshotPublisher` hangs on a scan runner: a trail observer counts what happened (jobs and
+tasks done, messages accepted and refused, faults) and queues the events the plant must hear
+of, and a hook after the scan's commit builds the snapshot from the charts and swaps it into
+the board. It runs on the scan thread and only reads: no lock, no I/O, no wait.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from typing import Any
+
+from cellctl import logs
+from cellctl.core.levels import level_number
+from cellctl.core.model import Agent
+from cellctl.runtime.faces.cell_snapshot import (
+    AgentView,
+    CellSnapshot,
+    Counters,
+    MetricView,
+    SnapshotBoard,
+    machinery_state,
+)
+from cellctl.runtime.faces.mes import PlantCall
+from statecharts.commands import (
+    Answered,
+    CellFault,
+    Held,
+    JobEnded,
+    Released,
+    ShiftEnded,
+    TaskEnded,
+)
+from statecharts.robot import HOME
+
+_log = logs.get_logger("cellctl.runtime.faces.publish")
+
+
+class SnapshotPublisher:
+    """Publishes the runner's cell into `board` after every scan."""
+
+    def __init__(self, runner: Any, board: SnapshotBoard, robot_reason: Any = None) -> None:
+        self.runner, self.board = runner, board
+        self.robot_reason = robot_reason  # () -> str | None: why the robot is not ready
+        self.counters = Counters()
+        self.seq = 0
+        self._last: CellSnapshot | None = None
+        runner.trail.observers.append(self._observe)
+        runner.before_output.append(self._publish)
+
+    def _count(self, **inc: int) -> None:
+        c = self.counters
+        self.counters = replace(c, **{k: getattr(c, k) + v for k, v in inc.items()})
+
+    def _observe(self, cmd: Any, level: int | None) -> None:
+        try:
+            self._note(cmd)
+        except Exception as e:  # noqa: BLE001 - the plant's face never stops the scan
+            _log.error("snapshot: event not noted", error=repr(e), job=None, level=None,
+                       task=None, agent=None)
+
+    def _note(self, cmd: Any) -> None:
+        chart = self.runner.cellchart
+        if isinstance(cmd, TaskEnded) and cmd.outcome == "done":
+            self._count(tasks_done=1)
+        elif isinstance(cmd, Answered):
+            self._count(**{"messages_accepted" if cmd.answer.accepted
+                           else "messages_refused": 1})
+        elif isinstance(cmd, JobEnded):
+            self._count(jobs_done=1)
+            self.board.event("job_done", f"job {cmd.job} done (c = {cmd.makespan:.1f} s)")
+        elif isinstance(cmd, CellFault):
+            self._count(faults=1)
+            self.board.event("fault", f"fault: {cmd.reason}", severity=800)
+        elif isinstance(cmd, ShiftEnded):
+            self.board.event("shift_done", f"shift done ({len(chart.shift)} jobs)")
+        elif isinstance(cmd, Held):
+            self.board.event("hold", f"held ({cmd.why})" + (f": {cmd.reason}"
+                                                            if cmd.reason else ""), 500)
+        elif isinstance(cmd, Released):
+            self.board.event("release", f"released ({cmd.why})")
+        elif isinstance(cmd, PlantCall):
+            self._count(**{"messages_accepted" if cmd.accepted else "messages_refused": 1})
+
+    def _publish(self, now: float) -> None:
+        self.seq += 1
+        try:
+            snap = self.snapshot(now)
+        except Exception as e:  # noqa: BLE001 - the plant's face never stops the scan
+            _log.error("snapshot not published", error=repr(e), job=None, level=None,
+                       task=None, agent=None)
+            return
+        self._last = snap
+        self.board.publish(snap)
+
+    def snapshot(self, now: float) -> CellSnapshot:
+        r = self.runner
+        chart = r.cellchart
+        plan = chart.plan if chart.is_job(allow_substates=True) or chart.is_ended() else None
+        held = chart.plant_hold or ""
+        inp = r._input
+        robot_why = self.robot_reason() if self.robot_reason is not None else None
+        if robot_why is None and inp is not None and not inp.robot.ready:
+            robot_why = inp.robot.reason
+        panel = inp.panel if inp is not None else None
+        return CellSnapshot(
+            seq=self.seq, wall=time.time(), cell_time=now,
+            state=machinery_state(chart.display, True, bool(held) and chart.is_job_paused()),
+            display=chart.display, reason=_reason(chart),
+            jobs=tuple(chart.shift), position=(chart.position + 1) if chart.job else 0,
+            job=chart.job or "", level=level_number(chart.level) or 0,
+            cycle_time=float(plan.cycle_time or 0.0) if plan is not None else 0.0,
+            plan_levels=tuple((tuple(lv.human), tuple(lv.robot)) for lv in plan.levels)
+            if plan is not None else (),
+            solve_time_s=float(plan.solve_time_s) if plan is not None else 0.0,
+            gap=float(plan.gap or 0.0) if plan is not None else 0.0,
+            human=self._human(now), robot=self._robot(now),
+            robot_reason=robot_why or "", panel_ok=panel.ready if panel else True,
+            panel_reason=(panel.reason or "") if panel else "",
+            metrics=tuple(MetricView(m.name, float(chart.jq.get(m.name).k0), float(m.bound),
+                                     m.kind) for m in r.cell.metrics),
+            counters=self.counters, held=held, shift_complete=chart.is_ended())
+
+    def _human(self, now: float) -> AgentView:
+        r = self.runner
+        task = r.human.task
+        if task is None:
+            return AgentView(status=r.human.state)
+        start = r._started.get(Agent.HUMAN, (task, now))[1]
+        nominal = r.cell.tasks[task].time(Agent.HUMAN) or 0.0
+        left = r.estimate[1] if r.estimate is not None and r.estimate[0] == task else max(
+            0.0, nominal - (now - start))
+        return AgentView(task, r.human.state, _progress(now - start, left), max(0.0, left))
+
+    def _robot(self, now: float) -> AgentView:
+        r = self.runner
+        task = r.robot.task
+        if task is None or r.robot.ready:
+            return AgentView(status=r.robot.state)
+        start = r._started.get(Agent.ROBOT, (task, now))[1]
+        name = "" if task == HOME else task
+        left = max(0.0, r.robot_left)
+        return AgentView(name or "home", r.robot.state, _progress(now - start, left), left)
+
+
+def _progress(elapsed: float, left: float) -> float:
+    total = elapsed + left
+    return min(1.0, max(0.0, elapsed / total)) if total > 0 else 0.0
+
+
+def _reason(chart: Any) -> str:
+    if chart.is_fault():
+        return chart.fault_reason or "fault"
+    waits = chart.waiting()
+    if chart.is_job_paused() or chart.is_job_planning():
+        return next(iter(waits.values()), "")
+    return ""

@@ -1,0 +1,146 @@
+"""What the robot driver's events mean to the scan: one mapping for both worlds.
+
+The bus world (the driver on its poller thread) and the virtual-time world (the same driver
+over the in-process link to the simulated robot) turn the driver's events — CommandFinished,
+CommandLost, RobotFault with its kind, … — into the robot chart's inputs here, once, so the
+simulation cannot read a stop differently from the real cell.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from cellctl import logs
+from cellctl.core.levels import level_number
+from drivers import ur_registers as ur
+from drivers.robot_events import (
+    CommandFinished,
+    CommandLost,
+    CommandTaken,
+    DashboardAction,
+    HandshakeRepaired,
+    RobotConnected,
+    RobotDisconnected,
+    RobotFault,
+    RobotFaultCleared,
+    RobotState,
+)
+
+_log = logs.get_logger("cellctl.runtime.ports.robot_map")
+
+
+@dataclass(frozen=True)
+class WorldEvent:
+    """One input for the controller: a panel press or a robot status change."""
+
+    time: float
+    kind: str  # press | robot | panel
+    name: str  # press: done/delegate/reassign; robot: finished/failed/aborted/homed/…
+    task: str | None = None
+    data: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class RobotTrack:
+    """What the world knows of the robot's work: the task of the execute in flight and
+    whether the controller asked for its abort."""
+
+    task: str | None = None
+    abort_sent: bool = False
+    lost: str | None = None  # the task a stop already reported lost (its ABORTED to come)
+
+
+def robot_world_events(e: Any, state: RobotState, track: RobotTrack, now: float,
+                       records: list[dict[str, Any]], level: int | None = None,
+                       ) -> list[WorldEvent]:
+    """The robot chart's inputs for one driver event (`records`: what the journal keeps)."""
+    out: list[WorldEvent] = []
+
+    def emit(name: str, task: str | None = None, **data: Any) -> None:
+        out.append(WorldEvent(now, "robot", name, task, data))
+
+    if isinstance(e, CommandTaken):
+        records.append({"kind": "robot_taken", "t": now, "seq": e.seq, "code": int(e.code),
+                        "program": e.program})
+    elif isinstance(e, CommandFinished):
+        records.append({"kind": "robot_finished", "t": now, "seq": e.seq, "code": int(e.code),
+                        "status": int(e.status), "fault": e.fault})
+        if e.code == ur.Command.HOME:
+            emit("homed")
+            return out
+        task, track.task = track.task, None
+        lost, track.lost = track.lost, None
+        if e.status == ur.Status.ABORTED and not track.abort_sent and (
+                task is None or task == lost):
+            return out  # the restarted program's word on a task already reported lost
+        if e.status == ur.Status.DONE:  # also an abort that came after the task's end
+            emit("finished", task)
+        elif e.status == ur.Status.FAILED:
+            emit("failed", task, fault=e.fault)
+        elif track.abort_sent:
+            emit("aborted", task)
+        else:  # aborted by the robot itself (a program stopped under it): task lost
+            _lost(track, task, "robot program stopped", state.ok, emit)
+    elif isinstance(e, CommandLost):
+        records.append({"kind": "robot_lost", "t": now, "seq": e.seq, "reason": e.reason})
+        _log.warning("robot command lost", reason=e.reason, agent="robot", task=track.task,
+                     level=level_number(level))
+        if e.code == ur.Command.EXECUTE and (track.task is None
+                                             or track.task != track.lost):
+            _lost(track, track.task, e.reason, state.ok, emit)  # redone after homing
+    elif isinstance(e, RobotFault):
+        kind = getattr(e, "kind", None) or ("emergency_stop" if state.emergency_stop
+                                            else "stop")
+        records.append({"kind": "robot_fault", "t": now, "fault": kind, "reason": e.reason})
+        _log.warning("robot fault", fault=kind, reason=e.reason, agent="robot",
+                     task=track.task, level=level_number(level))
+        # an emergency stop (or a stopped program) loses the task in hand; every other
+        # stop holds it: it goes on when the stop clears (paused, not stopped)
+        if kind not in ("emergency_stop", "program_stopped"):
+            emit("protective_stop", track.task, reason=e.reason)
+        elif track.task is None or track.task != track.lost:  # once per task
+            _lost(track, track.task, e.reason, False, emit)
+    elif isinstance(e, RobotConnected):
+        records.append({"kind": "robot_connected", "t": now, "readback": list(e.readback)})
+    elif isinstance(e, DashboardAction):
+        records.append({"kind": "robot_dashboard", "t": now, "command": e.command,
+                        "reply": e.reply, "ok": e.ok})
+    elif isinstance(e, HandshakeRepaired):
+        records.append({"kind": "robot_repaired", "t": now, "cmd_seq": e.cmd_seq,
+                        "ack_seq": e.ack_seq})
+        _log.warning("robot command registers repaired at start-up", cmd_seq=e.cmd_seq,
+                     ack_seq=e.ack_seq, agent="robot", level=level_number(level))
+    elif isinstance(e, RobotDisconnected):
+        records.append({"kind": "robot_disconnected", "t": now, "reason": e.reason})
+    elif isinstance(e, RobotFaultCleared):
+        records.append({"kind": "robot_cleared", "t": now})
+        emit("cleared")
+    return out
+
+
+def _lost(track: RobotTrack, task: str | None, reason: str, cleared: bool, emit: Any) -> None:
+    """The task in hand is gone (an e-stop, a stopped program, a robot that restarted):
+    reported once — its ABORTED after the restart, a repeated fault, say nothing more — the
+    chart homes and the task is done again."""
+    track.lost = task
+    emit("emergency_stop", task, reason=reason)
+    if cleared:
+        emit("cleared")
+
+
+def robot_op(c: Any, cell: Any, track: RobotTrack, position: int,
+             home_program: int) -> tuple[Any, ...] | None:
+    """The driver operation for the robot chart's command (`statecharts.commands.
+    RobotCommand`): ("execute", program, job) | ("home", program, job) | ("abort", job)."""
+    if c.code == "execute" and c.task is not None:
+        track.task, track.abort_sent, track.lost = c.task, False, None
+        task = cell.tasks[c.task]
+        return ("execute", task.robot.program or task.number, position)
+    if c.code == "home":
+        track.task = None
+        return ("home", home_program, position)
+    if c.code == "abort":
+        track.abort_sent = True
+        return ("abort", position)
+    return None

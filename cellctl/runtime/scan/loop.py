@@ -1,0 +1,418 @@
+"""The PLC-style scan cycle: read inputs into an image, step the charts, write the outputs.
+
+Each scan: the world's events up to the scan time become the input image (panel presses, robot
+status), the scan-clock timers are checked, the monitor is asked for the human's remaining time;
+the charts are stepped in a fixed order — human, then robot, then cell — and the cell's
+directives reach the agent charts within the same scan; the agents' commands are the output
+image. Between scans the runner sleeps to the next absolute deadline; on a virtual clock it
+jumps straight to the scan at which something can happen next (a world event or a timer), and
+scans every period only while Reschedule is live (the estimate may grow on any scan).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+from cellctl import logs
+from cellctl.core.levels import level_number
+from cellctl.core.model import Agent, Cell, JobQualityState, Plan
+from cellctl.core.monitoring.monitor import HumanMonitor
+from cellctl.core.scheduler import execution as ex_
+from cellctl.core.scheduler.dynamic import ScanInputs
+from cellctl.core.scheduler.reschedule import robot_remaining
+from cellctl.runtime.scan.clock import Clock
+from cellctl.runtime.scan.image import Health, InputImage, OutputImage, ScanSnapshot
+from cellctl.runtime.scan.timers import ScanTimers
+from cellctl.runtime.service.planning import InlinePlanning, Planning
+from statecharts.base import ChartError
+from statecharts.cell import CellChart
+from statecharts.commands import (
+    Answered,
+    CellFault,
+    Directive,
+    Finish,
+    Halt,
+    JobStarted,
+    Notify,
+    PlanJob,
+    RobotCommand,
+    ShiftEnded,
+    ShowTask,
+    TaskEnded,
+    TaskStarted,
+)
+from statecharts.human import HumanChart
+from statecharts.robot import HOME, RobotChart
+
+Planner = Callable[[Cell, str, JobQualityState], Plan]
+ROBOT_TIMER = "robot_task"
+_log = logs.get_logger("cellctl.runtime.scan.loop")
+
+
+class World(Protocol):
+    """The far side of the output and input images (simulated, or the drivers). `read` and
+    `write` only move values in memory: the wires are served by I/O threads (DESIGN §8)."""
+
+    def read(self, now: float) -> list[Any]: ...
+    def write(self, image: OutputImage) -> None: ...
+    def next_event(self) -> float | None: ...
+    def start_job(self, job: str, t0: float) -> None: ...
+
+
+SNAPSHOTS = 200  # the last scans kept with their images (journaled on a fault)
+LATENESS_SAMPLES = 10_000  # the last scans' lateness kept for the jitter figure
+
+
+@dataclass
+class ScanStats:
+    scans: int = 0
+    overruns: int = 0
+    skipped: int = 0  # virtual time: scans jumped over because nothing could happen
+    # real clocks: how late each scan began after its deadline, cell seconds (bounded)
+    lateness: deque[float] = field(default_factory=lambda: deque(maxlen=LATENESS_SAMPLES))
+
+
+@dataclass
+class _Trail:
+    observers: list[Callable[[Any, int | None], None]] = field(default_factory=list)
+
+    def __call__(self, cmd: Any, level: int | None) -> None:
+        for o in self.observers:
+            o(cmd, level)
+
+
+class ScanRunner:
+    """Runs one shift: the three charts against a world, on an injected clock."""
+
+    def __init__(self, cell: Cell, world: World, clock: Clock, planner: Planner | Planning,
+                 monitor: HumanMonitor, *, reschedule: bool = True,
+                 max_time_s: float | None = None, start_at: float = 0.0) -> None:
+        self.cell, self.world, self.clock = cell, world, clock
+        self.planning: Planning = (InlinePlanning(planner) if callable(planner)
+                                   else planner)
+        self.monitor = monitor
+        self.start_at = start_at  # a resumed shift's cell time at the first scan
+        # called with the scan time once the scan's records are complete and before its
+        # output image goes out (the journal commits there: DESIGN §8)
+        self.before_output: list[Callable[[float], None]] = []
+        # called with the scan time before the inputs are frozen (the journal's health)
+        self.before_scan: list[Callable[[float], None]] = []
+        # where the output image goes (default: the world at once; the controller hands it
+        # to the journal's writer, which releases it once the scan's records are committed)
+        self.emit: Callable[[OutputImage, Callable[[], None]], None] | None = None
+        self.stopping: str | None = None  # SIGTERM: "finish" | "abort" (DESIGN §8)
+        self.stopped = False
+        self.period = cell.scan_period_ms / 1000.0
+        self.human = HumanChart()
+        self.robot = RobotChart()
+        self.cellchart = CellChart(cell, reschedule=reschedule)
+        self.timers = ScanTimers()
+        self.trail = _Trail()
+        self.stats = ScanStats()
+        self.finished = False
+        self.now = 0.0
+        self.max_time_s = max_time_s
+        robot = cell.robot or {}
+        self.timeout_factor = float(robot.get("timeout_factor", 2.0))
+        self.timeout_margin = float(robot.get("timeout_margin_s", 5.0))
+        self.home_time = float(robot.get("home_time", 5.0))
+        self._started: dict[Agent, tuple[str, float]] = {}
+        self._carry: list[Any] = []
+        self._pending_out: list[Any] = []
+        self._stopped_since: float | None = None  # a robot stop holds since then
+        self._stopped_s = 0.0  # seconds the robot's current motion was held by stops
+        self._input: InputImage | None = None
+        self._replies: list[Any] = []
+        self.snapshots: deque[ScanSnapshot] = deque(maxlen=SNAPSHOTS)
+        # the plant's face (DESIGN §8): requests enter the input image from `inbox`, the
+        # desk decides them, their answers go out after the scan's records are committed
+        self.inbox: Any = None  # PlantInbox
+        self.desk: Any = None  # PlantDesk
+        self._answers: list[tuple[Any, Any]] = []
+        self.serve = False  # a shift's end does not end the loop: the plant may start another
+        self.estimate: tuple[str, float] | None = None  # the human's task, remaining s
+        self.robot_left = 0.0  # the robot's task in hand: remaining s
+
+    # the loop ---------------------------------------------------------------------------
+    def run(self, begin: Callable[[], None] | None = None) -> None:
+        """Scan until the shift ends (or a stop completes); `begin` replaces the charts'
+        start (a resume puts them where the journal left them)."""
+        k = math.ceil(self.start_at / self.period - 1e-9)
+        self._set_now(self.start_at)
+        self.human.begin()
+        self.robot.begin()
+        self._input = InputImage(self.start_at)  # the start: no inputs yet, outputs given
+        if begin is None:
+            self.cellchart.begin()
+        else:
+            begin()
+        self._drain(self.start_at)
+        while not self.finished:
+            deadline = k * self.cell.scan_period_ms / 1000.0
+            self.clock.sleep_until(deadline)
+            late = self.clock.now() - deadline
+            if not self.clock.virtual:
+                self.stats.lateness.append(late)
+            if not self.clock.virtual and late > self.period:
+                self.stats.overruns += 1
+                k += int(late / self.period)
+                continue
+            self.scan(deadline)
+            if self.finished:
+                break
+            k = self._next_scan(k)
+
+    def _next_scan(self, k: int) -> int:
+        if self.stopped:
+            self.finished = True
+            return k
+        if self.cellchart.live or not self.clock.virtual or (
+                self.inbox is not None and self.inbox.pending()):
+            nxt = k + 1  # on a real clock inputs come off the wires: scan every period
+        else:
+            times = [t for t in (self.world.next_event(), self.timers.next_deadline(),
+                                 self.cellchart.wake_at) if t is not None]
+            if not times:
+                self._stall("nothing more can happen (a stop that never clears, or a lost task)")
+                return k
+            nxt = max(k + 1, math.ceil(min(times) / self.period - 1e-9))
+        if self.max_time_s is not None and nxt * self.period > self.max_time_s:
+            self._stall(f"the shift ran past {self.max_time_s:g} s")
+            return k
+        self.stats.skipped += nxt - k - 1
+        return nxt
+
+    def _stall(self, why: str) -> None:
+        self.cellchart.fail(reason=f"stalled: {why}")
+        self._drain(self.now)
+        self.finished = True
+
+    def _set_now(self, now: float) -> None:
+        self.now = now
+        for c in (self.human, self.robot, self.cellchart):
+            c.now = now
+
+    # one scan ---------------------------------------------------------------------------
+    def scan(self, now: float) -> None:
+        self.stats.scans += 1
+        self._set_now(now)
+        for hook in self.before_scan:
+            hook(now)
+        image = self._freeze(now)
+        self._input = image
+        for e in image.events:  # the panel's health first: it decides what a level may start
+            if e.kind == "panel":
+                self.cellchart.panel(online=e.name == "online", reason=e.data.get("reason"))
+        for e in image.events:  # human first, then robot (the fixed order of the scan)
+            if e.kind == "press":
+                self.human.press(kind=e.name, task=e.task, time=e.time,
+                                 via=(e.data or {}).get("via", ""))
+        for e in image.events:
+            if e.kind == "robot":
+                self._robot_event(e)
+        for e in image.events:  # the plant's requests, after the cell's own inputs
+            if e.kind == "opcua" and self.desk is not None and e.claim():
+                call = self.desk.handle(e)
+                self.trail(call, self._level())
+                self._answers.append((e, call))
+        if image.plan is not None:
+            self.cellchart.planned(plan=image.plan)
+        self._stop_step()
+        if ROBOT_TIMER in image.timers:
+            _log.warning("robot task timeout", job=self.cellchart.job,
+                         level=level_number(self._level()), task=self.robot.task, agent="robot")
+            self.robot.timeout()
+        notes = self._carry + self._take(self.human) + self._take(self.robot)
+        self._carry = []
+        self.cellchart.scan(inputs=self._inputs(now, notes))
+        self._drain(now)
+
+    def _freeze(self, now: float) -> InputImage:
+        """The input image: everything this scan may look at, read once, then frozen."""
+        events = tuple(self.world.read(now))
+        if self.inbox is not None:
+            events += tuple(self.inbox.take())
+        health = getattr(self.world, "health", None)
+        robot, panel = health() if health is not None else (Health(), Health())
+        timers = (ROBOT_TIMER,) if self.timers.expired(ROBOT_TIMER, now) else ()
+        return InputImage(now, events, self.planning.poll(), robot, panel, timers)
+
+    def _robot_event(self, e: Any) -> None:
+        if e.name in ("protective_stop", "emergency_stop") and self._stopped_since is None:
+            self._stopped_since = e.time
+        elif e.name == "cleared" and self._stopped_since is not None:
+            self._stopped_s += e.time - self._stopped_since
+            self._stopped_since = None
+        if e.name == "failed":
+            self.robot.failed(fault=f"fault code {e.data.get('fault', 1)}", time=e.time)
+        elif e.name == "protective_stop":
+            self.timers.pause(ROBOT_TIMER, e.time)
+            self.robot.protective_stop(time=e.time)
+        elif e.name == "cleared":
+            self.timers.resume(ROBOT_TIMER, e.time)
+            self.robot.cleared(time=e.time)
+        else:
+            getattr(self.robot, e.name)(time=e.time)
+
+    def _inputs(self, now: float, notes: list[ex_.Message]) -> ScanInputs:
+        est = None
+        h = self._started.get(Agent.HUMAN)
+        if self.human.is_working() and h is not None:
+            task, start = h
+            nominal = self.cell.tasks[task].time(Agent.HUMAN)
+            est = (task, self.monitor.remaining(task, nominal, now - start))
+        rem = 0.0
+        r = self._started.get(Agent.ROBOT)
+        if r is not None and not self.robot.ready:
+            task, start = r
+            nominal = self.home_time if task == HOME else self.cell.tasks[task].time(Agent.ROBOT)
+            stopped = self._stopped_since is not None or not self.robot.moving
+            rem = robot_remaining(nominal, now - start - self._stopped_s, stopped=stopped)
+        self.estimate, self.robot_left = est, rem
+        return ScanInputs(messages=tuple(notes), robot_ready=self.robot.ready,
+                          human_estimate=est, robot_remaining=rem)
+
+    def _level(self) -> int | None:
+        return self.cellchart.level
+
+    def started(self, agent: Agent) -> tuple[str, float] | None:
+        """The agent's task in hand (or last) and when it started, cell seconds."""
+        return self._started.get(agent)
+
+    def _take(self, chart: Any) -> list[ex_.Message]:
+        """Drain an agent chart: messages go to the cell chart, the rest out and to the trail."""
+        notes = []
+        for c in chart.drain():
+            if isinstance(c, Notify):
+                notes.append(c.message)
+            else:
+                self._output(c)
+        return notes
+
+    def _output(self, c: Any) -> None:
+        if isinstance(c, TaskStarted):
+            self._started[c.agent] = (c.task, c.time)
+            if c.agent is Agent.ROBOT:
+                self._stopped_s = 0.0  # stop time within this task (its motion is paused)
+            if c.agent is Agent.ROBOT and c.task != HOME:
+                nominal = self.cell.tasks[c.task].time(Agent.ROBOT)
+                self.timers.arm(ROBOT_TIMER, c.time,
+                                self.timeout_factor * nominal + self.timeout_margin)
+        elif isinstance(c, TaskEnded) and c.agent is Agent.ROBOT:
+            self.timers.cancel(ROBOT_TIMER)
+        elif isinstance(c, TaskEnded) and c.outcome == "done":  # the human's: the pace learns
+            h = self._started.get(Agent.HUMAN)
+            if h is not None and h[0] == c.task:
+                self.monitor.task_done(c.task, self.cell.tasks[c.task].time(Agent.HUMAN),
+                                       c.time - h[1])
+        elif isinstance(c, ChartError):
+            self.cellchart.fail(reason=str(c))
+        self.trail(c, self._level())
+        if isinstance(c, RobotCommand | ShowTask):
+            self._pending_out.append(c)
+
+    def _drain(self, now: float) -> None:
+        """Settle the scan: the cell's commands, the directives, then the output image."""
+        for _ in range(1000):
+            cmds = self.cellchart.drain()
+            if not cmds:
+                break
+            for c in cmds:
+                self._cell_command(c, now)
+            self._carry += self._take(self.human) + self._take(self.robot)
+        self._carry += self._take(self.human) + self._take(self.robot)
+        out = OutputImage(now, tuple(self._pending_out), self.cellchart.display,
+                          tuple(self._replies))
+        self._pending_out, self._replies = [], []
+        answers, self._answers = self._answers, []
+        for hook in self.before_output:
+            hook(now)
+
+        def answer() -> None:  # once committed: the plant hears the answer then
+            for req, call in answers:
+                req.reply(call.status, call.reason)
+        if self.emit is not None:  # the journal's writer releases both once committed
+            self.emit(out, answer)
+        else:
+            answer()
+            self.world.write(out)
+        if self._input is not None:
+            self.snapshots.append(ScanSnapshot(self._input, out, self._states(),
+                                               self.cellchart.waiting(), self._ignored()))
+
+    def _cell_command(self, c: Any, now: float) -> None:
+        if isinstance(c, PlanJob):
+            self.trail(c, None)
+            self.planning.submit(self.cell, c.job, c.state)
+            plan = self.planning.poll()  # inline planning: the plan in the same scan
+            if plan is not None:
+                self.cellchart.planned(plan=plan)
+            return
+        if isinstance(c, JobStarted):
+            self.world.start_job(c.job, now)
+            for chart in (self.human, self.robot):
+                chart.job = c.job
+        if isinstance(c, Directive):
+            self._directive(c.action)
+            return
+        if isinstance(c, ShiftEnded | CellFault) and not self.serve:
+            self.finished = True
+        if isinstance(c, CellFault) and hasattr(self.world, "withdraw"):
+            self.world.withdraw(c.reason)
+        if isinstance(c, ChartError):
+            self.cellchart.fail(reason=str(c))
+        if isinstance(c, Answered):
+            self._replies.append(c)
+        self.trail(c, self._level())
+
+    def _states(self) -> dict[str, str]:
+        return {"human": self.human.state, "robot": self.robot.state,
+                "cell": self.cellchart.state}
+
+    def _ignored(self) -> dict[str, dict[str, int]]:
+        """Each chart's ignored triggers so far (only the charts that ignored any)."""
+        charts = {"human": self.human, "robot": self.robot, "cell": self.cellchart}
+        return {n: dict(c.ignored) for n, c in charts.items() if c.ignored}
+
+    # SIGTERM -------------------------------------------------------------------------------
+    def request_stop(self, mode: str) -> None:
+        """Stop after the robot is safe: "finish" its task in hand, or "abort" and home; the
+        human's task stays open for the next start to confirm (DESIGN §8)."""
+        if self.stopping is None:
+            self.stopping = mode if mode in ("finish", "abort") else "finish"
+            _log.info("stopping", mode=self.stopping, job=self.cellchart.job,
+                      level=level_number(self._level()), task=self.robot.task, agent="robot")
+
+    def _stop_step(self) -> None:
+        if self.stopping is None or self.stopped:
+            return
+        self.cellchart.hold_for_stop()
+        if self.stopping == "abort" and self.robot.is_executing(allow_substates=True):
+            self.robot.abort(why="stop")
+        if self.robot.safe:
+            self.stopped = True
+
+    def _directive(self, a: Any) -> None:
+        for chart in (self.human, self.robot):
+            chart.level = self.cellchart.level
+        if isinstance(a, ex_.Assign):
+            if a.agent is Agent.HUMAN:
+                self.human.assign(task=a.task, level=a.level)
+            else:
+                self.robot.execute(task=a.task, level=a.level)
+        elif isinstance(a, Finish):
+            self.human.level = a.level
+            self.human.finish(task=a.task, time=a.time)
+        elif isinstance(a, ex_.Withdraw):
+            self.human.withdraw(task=a.task)
+        elif isinstance(a, ex_.AbortRobot):
+            self.robot.abort(why=a.why)
+        elif isinstance(a, ex_.HomeRobot):
+            self.robot.home()
+        elif isinstance(a, Halt):
+            self.human.halt()
+            self.robot.halt()

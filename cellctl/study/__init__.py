@@ -1,0 +1,1 @@
+"""`cellctl study`: paired virtual-time shifts under every policy, their limits and numbers."""
