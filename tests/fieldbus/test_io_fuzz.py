@@ -84,8 +84,10 @@ def test_hostile_modbus_replies_never_end_the_poller(modbus_peer, case) -> None:
     def faulted() -> bool:
         _, events = poller.take()
         faults.extend(getattr(e, "reason", "") for e in events)
-        return server.hostile_replies > before and (
-            bool(poller.state.faults) or any(faults))
+        said = " ".join(faults) + " ".join(poller.state.faults)
+        if kind in ("short", "status"):  # a reconnect's "not connected" may come first
+            return server.hostile_replies > before and "malformed reply" in said
+        return server.hostile_replies > before and bool(said.strip())
 
     server.mutate = mutate
     try:
