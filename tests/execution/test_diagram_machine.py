@@ -85,15 +85,3 @@ def test_the_drawn_chart_is_the_running_machine(name, paper_cell):
     assert d_edges == r_edges
     assert set(r_parents) >= set(chart.machine.get_nested_state_names())
 
-
-def test_the_cell_chart_draws_its_level_loop(paper_cell):
-    """planning → level → (next level) → (rest) → end → quality → next job, and the fault."""
-    res = CliRunner().invoke(cli, ["diagram", "cell"])
-    edges = {(s, d, t) for s, d, t, _, internal in drawn(res.output)[2] if not internal}
-    loop = {("job_planning", "job_level", "planned"),
-            ("job_level", "job_level", "level_started"),
-            ("job_level", "job_paused", "pause"), ("job_paused", "job_level", "resume"),
-            ("job_level", "job_rest", "job_done"), ("job_rest", "job_end", "rest_over"),
-            ("job_level", "job_end", "job_done"), ("job_end", "job_quality", "evaluate"),
-            ("job_quality", "job_planning", "next_job"), ("job", "fault", "fail")}
-    assert loop <= edges

@@ -55,4 +55,9 @@ def test_a_task_that_ends_while_overdue_is_done():
 
 
 def test_no_robot_transition_is_guarded_by_a_flag():
-    assert not [t for t in RobotChart.TRANSITIONS if t.get("conditions") or t.get("unless")]
+    """Read from the running machine: no transition of any trigger has a condition."""
+    machine = RobotChart().machine
+    assert set(machine.events) >= {"abort", "aborted", "timeout"}
+    guarded = [(e, t.source) for e in machine.events for t in machine.get_transitions(trigger=e)
+               if t.conditions]
+    assert guarded == []

@@ -1,4 +1,4 @@
-"""The charts: declared as data, drawn from the same data, queued, logged, exceptions caught."""
+"""The charts: queued, logged, exceptions caught, drawn as the machine that runs."""
 
 from __future__ import annotations
 
@@ -14,31 +14,13 @@ from statecharts.base import Chart, ChartError
 from statecharts.cell import CellChart
 from statecharts.commands import Notify, RobotCommand, ShowTask, TaskEnded, TaskStarted
 from statecharts.human import HumanChart
-from statecharts.mermaid import mermaid
 from statecharts.robot import RobotChart
 
 
-def _state_ids(states, prefix=""):
-    for s in states:
-        name = s if isinstance(s, str) else s["name"]
-        yield prefix + name
-        if not isinstance(s, str):
-            yield from _state_ids(s.get("children", []), prefix + name + "_")
-
-
-def test_mermaid_has_every_declared_state_and_transition():
-    for chart in (HumanChart, RobotChart, CellChart):
-        text = mermaid(chart.STATES, chart.TRANSITIONS, chart.INITIAL)
-        assert text.startswith("stateDiagram-v2")
-        for sid in _state_ids(chart.STATES):
-            assert sid in text
-        for t in chart.TRANSITIONS:
-            assert f": {t['trigger']}" in text
-
-
-def test_the_machine_runs_the_declared_states(paper_cell):
+def test_every_machine_queues_its_events(paper_cell):
+    """Queued processing (DESIGN §11); the states and each trigger's transitions are checked
+    from the machine in test_chart_transitions.py."""
     for chart in (HumanChart(), RobotChart(), CellChart(paper_cell)):
-        assert set(chart.machine.get_nested_state_names()) == set(_state_ids(chart.STATES))
         assert chart.machine.has_queue
 
 
