@@ -7,7 +7,7 @@ import json
 
 import pytest
 from click.testing import CliRunner
-from test_cli import check_sim_json
+from sim_json import check_sim_json
 
 from cellctl.cli import cli
 from cellctl.core.cellfile import load_cell

@@ -8,7 +8,7 @@ import time
 
 import numpy as np
 import pytest
-from test_properties import assert_valid
+from plan_checks import assert_valid
 
 from cellctl.bench.milp import ASSEMBLY_EDGES, assembly_instance
 from cellctl.core.assignment.exact import solve_exact

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from test_properties import assert_valid
+from plan_checks import assert_valid
 
 from cellctl.core.assignment.formulation import SolverUnavailable, new_model
 from cellctl.core.assignment.solve import solve_job

@@ -10,9 +10,8 @@ import pytest
 from brute import brute_force, least_cycle_time
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
+from plan_checks import assert_valid, one_task_per_level, plan_of_groups
 from strategies import small_cells, states
-from test_properties import assert_valid
-from test_window import _one_task_per_level, _plan
 
 from cellctl.core.assignment import ideals
 from cellctl.core.assignment.exact import solve_exact
@@ -105,14 +104,14 @@ def test_polish_keeps_the_plan_valid_and_never_beats_the_optimum(data: st.DataOb
     cell = data.draw(small_cells(min_tasks=2, max_tasks=7))
     state = data.draw(states(cell))
     inst = build_instance(cell, "J", state)
-    start = _one_task_per_level(inst)
+    start = one_task_per_level(inst)
     _, start_obj, metrics = evaluate(inst, start)
     assume(all(v.value <= v.bound + 1e-9 for v in metrics.values()))
     expected = brute_force(cell, "J", state)
     assert expected is not None
     ex = solve_exact(inst, None, time.perf_counter())  # at its deadline: the ideals, no plan
     out = polish(inst, start, time.perf_counter() + 60, ex.ideals, ex.job)
-    plan = _plan(inst, out)
+    plan = plan_of_groups(inst, out)
     assert_valid(cell, plan, state)
     assert expected[0] - 1e-6 <= plan.objective <= start_obj + 1e-9
     chosen = as_start(inst, out)
@@ -133,7 +132,7 @@ def test_random_20_4_the_stuck_plan_re_planned_is_the_optimum() -> None:
     assert evaluate(inst, STUCK)[1] == pytest.approx(12.81333, abs=1e-4)
     job, order, avail = _setup(inst)
     out = replan(job, order, avail, STUCK, loaded(job), time.perf_counter() + 60)
-    plan = _plan(inst, out)
+    plan = plan_of_groups(inst, out)
     assert_valid(cell, plan, JobQualityState())
     assert plan.objective == pytest.approx(12.73)
 
@@ -227,12 +226,12 @@ def test_polish_over_a_band_keeps_the_plan_valid_and_never_beats_the_optimum(
     cell = data.draw(small_cells(min_tasks=2, max_tasks=7))
     state = data.draw(states(cell))
     inst = build_instance(cell, "J", state)
-    start = _one_task_per_level(inst)
+    start = one_task_per_level(inst)
     _, start_obj, metrics = evaluate(inst, start)
     assume(all(v.value <= v.bound + 1e-9 for v in metrics.values()))
     expected = brute_force(cell, "J", state)
     assert expected is not None
-    plan = _plan(inst, polish(inst, start, time.perf_counter() + 60))
+    plan = plan_of_groups(inst, polish(inst, start, time.perf_counter() + 60))
     assert_valid(cell, plan, state)
     assert expected[0] - 1e-6 <= plan.objective <= start_obj + 1e-9
 

@@ -2,48 +2,13 @@
 
 from __future__ import annotations
 
-import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from plan_checks import assert_valid
 from strategies import small_cells, states
 
 from cellctl.core.assignment.solve import solve_job
-from cellctl.core.model import Agent, Cell, JobQualityState, Plan
-
-
-def assert_valid(cell: Cell, plan: Plan, state: JobQualityState) -> None:
-    job = cell.jobs[plan.job]
-    placed = [t for lv in plan.levels for t in lv.human + lv.robot]
-    assert sorted(placed) == sorted(job.tasks), "every task exactly once"
-    assert all(lv.human or lv.robot for lv in plan.levels), "no empty level"
-    level = {t: k for k, lv in enumerate(plan.levels) for t in lv.human + lv.robot}
-    for t in job.tasks:
-        for p in cell.tasks[t].after:
-            if p in level:
-                assert level[p] < level[t], f"{p} before {t}"
-    cost = 0.0
-    human = []
-    for lv in plan.levels:
-        for a in (Agent.HUMAN, Agent.ROBOT):
-            ts = lv.tasks(a)
-            assert all(cell.tasks[t].able(a) for t in ts), "able agents only"
-            assert lv.cycle_time >= sum(cell.tasks[t].time(a) for t in ts) - 1e-9
-            cost += sum(cell.tasks[t].cost(a) for t in ts)
-        human += list(lv.human)
-    c = sum(lv.cycle_time for lv in plan.levels)
-    assert plan.cycle_time == pytest.approx(c)
-    t_amax = max(cell.tasks[t].time(a) for t in job.tasks for a in (Agent.HUMAN, Agent.ROBOT)
-                 if cell.tasks[t].able(a))
-    assert plan.objective == pytest.approx(cost + c / t_amax), "objective recomputed"
-    for m in cell.metrics:
-        s = state.get(m.name)
-        if m.kind == "summed":
-            value = s.k0 + sum(cell.tasks[t].load(m.name) for t in human)
-        else:
-            value = (s.t_e * s.k0 + sum(cell.tasks[t].time(Agent.HUMAN) * cell.tasks[t].load(
-                m.name) for t in human)) / (s.t_m + c)
-        assert plan.metrics[m.name].value == pytest.approx(value)
-        assert value <= m.bound * (1 + 1e-7) + 1e-9, f"metric {m.name} within its bound"
+from cellctl.core.model import JobQualityState
 
 
 @settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])

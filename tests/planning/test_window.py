@@ -8,30 +8,14 @@ import pytest
 from brute import brute_force
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
+from plan_checks import assert_valid, one_task_per_level, plan_of_groups
 from strategies import small_cells, states
-from test_properties import assert_valid
 
 import cellctl.core.assignment.window as window
 from cellctl.core.assignment.instance import build_instance
 from cellctl.core.assignment.solve import evaluate, solve_instance
-from cellctl.core.model import Agent, JobQualityState, Plan
+from cellctl.core.model import Agent, JobQualityState
 from cellctl.core.randomjobs import random_cell
-
-
-def _one_task_per_level(inst) -> list[tuple[tuple[str, ...], tuple[str, ...]]]:
-    """A poor valid start: the job's order, one task a level, its cheaper able agent."""
-    groups = []
-    for t in inst.order():
-        a = min(inst.agents(t), key=lambda ag: (inst.cost[ag, t], ag.value))
-        groups.append(((t,), ()) if a is Agent.HUMAN else ((), (t,)))
-    return groups
-
-
-def _plan(inst, groups) -> Plan:
-    levels, objective, metrics = evaluate(inst, groups)
-    return Plan(job=inst.job, status="feasible", objective=objective,
-                cycle_time=sum(lv.cycle_time for lv in levels), levels=levels, metrics=metrics,
-                solver="cbc", solve_time_s=0.0, gap=None)
 
 
 @pytest.mark.parametrize("window_tasks", [3, 100])
@@ -47,14 +31,14 @@ def test_windows_keep_the_plan_valid_and_never_beat_the_optimum(
     cell = data.draw(small_cells(min_tasks=2, max_tasks=7))
     state = data.draw(states(cell))
     inst = build_instance(cell, "J", state)
-    start = _one_task_per_level(inst)
+    start = one_task_per_level(inst)
     _, start_obj, metrics = evaluate(inst, start)
     assume(all(v.value <= v.bound + 1e-9 for v in metrics.values()))
     expected = brute_force(cell, "J", state)
     assert expected is not None  # the start is a valid plan
     out = window.improve_by_windows(inst, start, time.perf_counter() + 60,
                                     lambda w, g: evaluate(w, g)[1])
-    plan = _plan(inst, out)
+    plan = plan_of_groups(inst, out)
     assert_valid(cell, plan, state)
     assert plan.objective <= start_obj + 1e-9
     assert plan.objective >= expected[0] - 1e-6
