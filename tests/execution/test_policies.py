@@ -14,7 +14,8 @@ from dataclasses import replace
 from typing import Any
 
 import pytest
-from exec_cases import EPS, cases, sibling
+from exec_cases import EPS, cases
+from exec_checks import cases_with_messages, check_invariants, check_sound_under_messages
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -22,8 +23,6 @@ from cellctl.core.model import Cell, Level, Plan, SchedulerConfig
 from cellctl.core.scenario import NOMINAL, Scenario
 from cellctl.runtime.sim.simulate import fixed_planner, simulate
 
-_check_invariants = sibling("test_properties")._check_invariants
-messages = sibling("test_properties_messages")
 POLICIES = [SchedulerConfig(p, look) for p in ("paper", "scaled", "ahead", "fill", "off")
             for look in (False, True)]
 
@@ -43,7 +42,7 @@ def _run(cell: Cell, plan: Plan, scenario: Scenario, policy: SchedulerConfig | N
 def test_every_policy_keeps_the_invariants(case):
     cell, plan, scenario = case
     for policy in POLICIES:
-        _check_invariants(cell, plan, scenario, _run(cell, plan, scenario, policy))
+        check_invariants(cell, plan, scenario, _run(cell, plan, scenario, policy))
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -52,7 +51,7 @@ def test_with_nominal_times_no_policy_makes_a_job_longer_than_its_plan(case):
     cell, plan, _ = case
     for policy in POLICIES:
         job = _run(cell, plan, NOMINAL, policy)
-        _check_invariants(cell, plan, NOMINAL, job)
+        check_invariants(cell, plan, NOMINAL, job)
         assert job["makespan"] <= plan.cycle_time + EPS, (policy, job["makespan"])
 
 
@@ -62,7 +61,7 @@ def test_going_ahead_in_both_orders_is_never_later_than_plain(case):
     cell, plan, scenario = case
     plain = _run(cell, plan, scenario, None)
     both = _run(cell, plan, scenario, SchedulerConfig("ahead", True))
-    _check_invariants(cell, plan, scenario, both)
+    check_invariants(cell, plan, scenario, both)
     assert both["makespan"] <= plain["makespan"] + EPS
     # task by task: nothing starts later than behind the barrier
     start = {e["task"]: e["start"] for e in plain["timeline"]}
@@ -95,13 +94,12 @@ def _lv(c: float, human: list[str], robot: list[str]) -> Level:
 
 
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(messages.cases_with_messages(), st.sampled_from(POLICIES))
+@given(cases_with_messages(), st.sampled_from(POLICIES))
 def test_every_policy_keeps_the_execution_sound_under_messages(case, policy):
     """The message properties (test_properties_messages) under each policy: answered, done
     once by an able agent after its predecessors, the human's untouched order the plan's."""
     cell, plan, scenario = case
-    sound = messages.test_messages_keep_the_execution_sound.hypothesis.inner_test
-    sound((replace(cell, scheduler=policy), plan, scenario), True)
+    check_sound_under_messages(replace(cell, scheduler=policy), plan, scenario, True)
 
 
 def test_going_ahead_is_an_action_the_chart_can_log(paper_cell):

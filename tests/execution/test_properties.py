@@ -8,6 +8,7 @@ from __future__ import annotations
 from typing import Any
 
 from exec_cases import EPS, cases, robot_overrun_cases
+from exec_checks import check_invariants
 from hypothesis import HealthCheck, given, settings
 
 from cellctl.core.model import Agent, Cell, Plan
@@ -22,37 +23,13 @@ def _run(cell: Cell, plan: Plan, scenario: Scenario, reschedule: bool) -> dict[s
     return job
 
 
-def _check_invariants(cell: Cell, plan: Plan, scenario: Scenario, job: dict[str, Any]) -> None:
-    tl = job["timeline"]
-    assert all(e["outcome"] == "done" for e in tl)  # no messages: nothing aborted
-    done = [e["task"] for e in tl]
-    assert sorted(done) == sorted(cell.jobs["J"].tasks)  # every task exactly once
-    by_task = {e["task"]: e for e in tl}
-    for e in tl:
-        agent = Agent(e["agent"])
-        assert cell.tasks[e["task"]].able(agent)
-        want = scenario.duration(cell, e["task"], agent)
-        assert abs((e["end"] - e["start"]) - want) < EPS  # durations as the scenario says
-    for t in cell.jobs["J"].tasks:  # precedences respected in time
-        for p in cell.tasks[t].after:
-            assert by_task[p]["end"] <= by_task[t]["start"] + EPS, (p, t)
-    for agent in ("human", "robot"):  # one thing at a time
-        mine = sorted((e for e in tl if e["agent"] == agent), key=lambda e: e["start"])
-        for a, b in zip(mine, mine[1:], strict=False):
-            assert a["end"] <= b["start"] + EPS, (a, b)
-    # without messages the human's order is the plan's
-    human = [e["task"] for e in sorted(tl, key=lambda e: e["start"]) if e["agent"] == "human"]
-    assert human == [t for lv in plan.levels for t in lv.human]
-    assert abs(job["makespan"] - max(e["end"] for e in tl)) < EPS
-
-
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(cases())
 def test_execution_invariants_and_the_level_barrier(case):
     cell, plan, scenario = case
     for reschedule in (True, False):
         job = _run(cell, plan, scenario, reschedule)
-        _check_invariants(cell, plan, scenario, job)
+        check_invariants(cell, plan, scenario, job)
         if reschedule:
             continue
         level_of = {t: i for i, lv in enumerate(plan.levels) for t in lv.human + lv.robot}
@@ -70,7 +47,7 @@ def test_rescheduling_is_never_slower_nor_idler_when_the_human_is_slow(case):
     cell, plan, scenario = case
     with_r = _run(cell, plan, scenario, True)
     without = _run(cell, plan, scenario, False)
-    _check_invariants(cell, plan, scenario, with_r)
+    check_invariants(cell, plan, scenario, with_r)
     assert with_r["makespan"] <= without["makespan"] + EPS
     assert with_r["idle"]["robot"] <= without["idle"]["robot"] + EPS
     # the human's work is the same in both runs; only robot tasks moved
@@ -95,7 +72,7 @@ def test_rescheduling_is_never_slower_when_the_robot_is_slow_too(case):
     cell, plan, scenario = case
     with_r = _run(cell, plan, scenario, True)
     without = _run(cell, plan, scenario, False)
-    _check_invariants(cell, plan, scenario, with_r)
+    check_invariants(cell, plan, scenario, with_r)
     slow_moved = _moved_slow(cell, plan, scenario, with_r)
     if not slow_moved:
         assert with_r["makespan"] <= without["makespan"] + EPS, (with_r, without)
@@ -107,5 +84,5 @@ def test_rescheduling_is_never_slower_when_the_robot_overruns_its_task_in_hand(c
     cell, plan, scenario = case
     with_r = _run(cell, plan, scenario, True)
     without = _run(cell, plan, scenario, False)
-    _check_invariants(cell, plan, scenario, with_r)
+    check_invariants(cell, plan, scenario, with_r)
     assert with_r["makespan"] <= without["makespan"] + EPS, (with_r, without)

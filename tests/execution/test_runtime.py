@@ -52,8 +52,8 @@ def test_virtual_clock_jumps(fake_time: FakeTime):
 
 def test_accelerated_clock_scales_real_time(fake_time: FakeTime):
     c = AcceleratedClock(speed=100.0)
-    c.sleep_until(5.0)  # 5 cell seconds = 50 ms real: slept, then spun out the last 1.5 ms
-    assert sum(fake_time.sleeps) == pytest.approx(0.05 - clock_mod._SPIN_S, abs=1e-4)
+    c.sleep_until(5.0)  # 5 cell seconds = 50 ms real: slept, then spun out the last few ms
+    assert 0.045 <= sum(fake_time.sleeps) < 0.05  # most of it slept, never past the deadline
     assert 5.0 <= c.now() <= 5.0 + 0.01  # ended within a few 10 µs clock readings (x100)
     fake_time.t += 0.02  # 20 ms real later: 2 cell seconds
     assert c.now() == pytest.approx(7.0, abs=0.01)

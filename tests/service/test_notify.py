@@ -186,12 +186,20 @@ def test_abstract_namespace_socket() -> None:
 def test_no_op_without_notify_socket(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.delenv("NOTIFY_SOCKET", raising=False)
     monkeypatch.setenv("WATCHDOG_USEC", "1000000")
+    made: list[tuple] = []
+    real_socket = socket.socket
+
+    def counted(*args, **kwargs):
+        made.append(args)
+        return real_socket(*args, **kwargs)
+
+    monkeypatch.setattr(socket, "socket", counted)
     for n in (Notifier(), Notifier({"NOTIFY_SOCKET": ""})):
         assert not n.enabled and n.watchdog_interval_s is None
         assert not any([n.ready("x"), n.status("y"), n.watchdog(), n.stopping(),
                         n.extend_timeout(1.0)])
         assert not Watchdog(n).kick(True)
-        assert n._sock is None  # not even a socket was made
+        assert made == []  # not even a socket was made
         n.close()
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import multiprocessing
 import sys
 import threading
 import time
@@ -18,6 +19,11 @@ from cellctl.core.model import JobQualityState  # noqa: E402
 from cellctl.runtime.service.planning import WorkerPlanning  # noqa: E402
 
 CELL = Path(__file__).resolve().parents[2] / "examples" / "paper_cell.toml"
+
+
+def _planner_processes() -> list[multiprocessing.process.BaseProcess]:
+    """The live planning workers among this process's children (multiprocessing's own list)."""
+    return [p for p in multiprocessing.active_children() if p.name == "cellctl-planner"]
 
 
 def _poll_until(w: WorkerPlanning, timeout: float):
@@ -77,7 +83,9 @@ def test_an_overrunning_worker_is_killed_with_the_reason() -> None:
         w.submit(cell, "J1", JobQualityState())
         plan, _ = _poll_until(w, 60)
         assert plan.status == "error" and "did not answer within the deadline" in plan.reason
-        assert w._proc is None  # killed, a fresh one is spawned for the next job
+        assert _planner_processes() == []  # killed ...
+        w.start()
+        assert len(_planner_processes()) == 1  # ... and a fresh one is spawned for the next job
     finally:
         w.close()
 
