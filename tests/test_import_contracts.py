@@ -42,40 +42,57 @@ def tree_copy(tmp_path: Path) -> Path:
     return tmp_path
 
 
-# (file to which a line is added, the line, the contract that must break, the chain it names)
+PROBE = "forbidden_probe"  # a module added to a package of the copy, holding one import
+
+# (package that gets the probe, its import, the contract that must break, the chain it names)
 MUTATIONS = [
-    ("cellctl/core/levels.py", "from cellctl.runtime.scan import clock",
-     "The pure core imports nothing", "cellctl.core.levels -> cellctl.runtime.scan.clock"),
-    ("cellctl/core/levels.py", "import sqlite3",
-     "The pure core does no I/O", "cellctl.core.levels -> sqlite3"),
-    ("statecharts/commands.py", "from drivers import robot_modbus",
-     "statecharts import the core only", "statecharts.commands -> drivers.robot_modbus"),
-    ("drivers/ur_registers.py", "from cellctl.core import model",
-     "drivers never import the controller", "drivers.ur_registers -> cellctl.core.model"),
-    ("sim_bus/ur_states.py", "from cellctl.core.scheduler import dynamic",
-     "sim_bus imports only data contracts", "sim_bus.ur_states -> cellctl.core.scheduler"),
-    ("sim_bus/panel_node.py", "from drivers import panel",
-     "sim_bus imports only data contracts", "sim_bus.panel_node -> drivers.panel"),
-    ("cellctl/runtime/scan/clock.py", "from cellctl.runtime.faces import screen",
-     "The runtime's rooms", "cellctl.runtime.scan.clock -> cellctl.runtime.faces.screen"),
-    ("cellctl/runtime/service/notify.py", "from cellctl.study import runner",
-     "The tree is layered", "cellctl.runtime.service.notify -> cellctl.study.runner"),
+    ("cellctl/core", "import cellctl.runtime.scan", "The pure core imports nothing",
+     "cellctl.core.forbidden_probe -> cellctl.runtime.scan"),
+    ("cellctl/core", "import sqlite3", "The pure core does no I/O",
+     "cellctl.core.forbidden_probe -> sqlite3"),
+    ("statecharts", "import drivers", "statecharts import the core only",
+     "statecharts.forbidden_probe -> drivers"),
+    ("drivers", "import cellctl.core", "drivers never import the controller",
+     "drivers.forbidden_probe -> cellctl.core"),
+    ("sim_bus", "import cellctl.core.scheduler", "sim_bus imports only data contracts",
+     "sim_bus.forbidden_probe -> cellctl.core.scheduler"),
+    ("sim_bus", "import statecharts", "sim_bus imports only data contracts",
+     "sim_bus.forbidden_probe -> statecharts"),
+    ("cellctl/runtime/scan", "import cellctl.runtime.faces", "The runtime's rooms",
+     "cellctl.runtime.scan.forbidden_probe -> cellctl.runtime.faces"),
+    ("cellctl/runtime/ports", "import cellctl.runtime.service", "The runtime's rooms",
+     "cellctl.runtime.ports.forbidden_probe -> cellctl.runtime.service"),
+    ("cellctl/runtime/service", "import cellctl.study", "The tree is layered",
+     "cellctl.runtime.service.forbidden_probe -> cellctl.study"),
 ]
 
 
-@pytest.mark.parametrize("path, line, contract, chain", MUTATIONS,
-                         ids=[m[3].split(" -> ")[0] + "->" + m[3].split(" -> ")[1]
-                              for m in MUTATIONS])
-def test_a_forbidden_import_breaks_its_contract(tree_copy: Path, path: str, line: str,
-                                                contract: str, chain: str) -> None:
-    target = tree_copy / path
-    target.write_text(target.read_text(encoding="utf-8") + f"\n{line}  # the forbidden one\n",
-                      encoding="utf-8")
-    res = lint_imports(tree_copy)
+def _probe(tree: Path, package: str, line: str) -> None:
+    (tree / package / f"{PROBE}.py").write_text(f"{line}  # the forbidden one\n")
+
+
+def _broken(res: subprocess.CompletedProcess[str]) -> str:
     assert res.returncode != 0, res.stdout
-    broken = res.stdout.split("Broken contracts", 1)[-1]
-    assert contract in broken, res.stdout
-    assert chain in broken, res.stdout
+    return res.stdout.split("Broken contracts", 1)[-1]
+
+
+@pytest.mark.parametrize("package, line, contract, chain", MUTATIONS,
+                         ids=[m[3].replace(" ", "") for m in MUTATIONS])
+def test_a_forbidden_import_breaks_its_contract(tree_copy: Path, package: str, line: str,
+                                                contract: str, chain: str) -> None:
+    _probe(tree_copy, package, line)
+    broken = _broken(lint_imports(tree_copy))
+    assert contract in broken and chain in broken, broken
+
+
+def test_sim_bus_may_not_use_a_drivers_client_logic(tree_copy: Path) -> None:
+    """Any module of drivers but the register map and the panel codec is client logic."""
+    logic = sorted(p.stem for p in (tree_copy / "drivers").glob("*.py")
+                   if p.stem not in ("__init__", "ur_registers", "panel_codec"))
+    assert logic
+    _probe(tree_copy, "sim_bus", f"import drivers.{logic[0]}")
+    broken = _broken(lint_imports(tree_copy))
+    assert f"sim_bus.{PROBE} -> drivers.{logic[0]}" in broken, broken
 
 
 def test_a_new_package_must_be_placed_in_the_tree(tree_copy: Path) -> None:
@@ -88,13 +105,13 @@ def test_a_new_package_must_be_placed_in_the_tree(tree_copy: Path) -> None:
 
 
 def test_an_exemption_for_an_import_that_is_gone_is_an_error(tree_copy: Path) -> None:
-    """The known violations listed in the file must still exist: once fixed, delete them."""
+    """Known violations are listed as ignored imports; one that matches no import fails the
+    check (it was fixed: delete it)."""
     cfg = tree_copy / ".importlinter"
-    cfg.write_text(cfg.read_text().replace(
-        "    cellctl.runtime.scan.loop -> cellctl.runtime.service.planning",
-        "    cellctl.runtime.scan.loop -> cellctl.runtime.service.planning\n"
-        "    cellctl.runtime.scan.clock -> cellctl.runtime.service.journal"))
+    cfg.write_text(cfg.read_text() + "\n[importlinter:contract:probe]\nname = probe\n"
+                   "type = forbidden\nsource_modules = cellctl.core\n"
+                   "forbidden_modules = cellctl.runtime\n"
+                   "ignored_imports = cellctl.core -> cellctl.runtime\n")
     res = lint_imports(tree_copy)
     assert res.returncode != 0
-    assert "cellctl.runtime.scan.clock -> cellctl.runtime.service.journal" in (
-        res.stdout + res.stderr)
+    assert "No matches for ignored import cellctl.core -> cellctl.runtime" in res.stdout
