@@ -10,6 +10,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 from drivers.panel_codec import ButtonCommand
+from drivers.panel_contract import MESSAGE_OF
 
 COUNTER_NAMES = (
     "frames", "ignored", "malformed", "bad_length", "unknown_command", "bad_value",
@@ -55,8 +56,7 @@ class ButtonPress:
 
     @property
     def message(self) -> str:
-        return {ButtonCommand.DONE: "done", ButtonCommand.DELEGATE: "delegate",
-                ButtonCommand.REASSIGN: "reassign"}[self.command]
+        return MESSAGE_OF[self.command]
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,8 @@
 read — a button frame, a keypad's key TPDO, an error frame (bus-off, error-passive), a
 malformed frame, the panel's heartbeat and EMCY (through canopen's NMT master and EMCY
 consumer) — becomes a press, an answer the driver gives itself, or a change of the panel's
-health. A base of `PanelDriver` (drivers/panel.py), which holds the state it works on.
+health. A base of `PanelDriver` (drivers/panel.py), which holds the state it works on, so
+every back-end runs it.
 """
 
 from __future__ import annotations
@@ -19,7 +20,6 @@ from drivers.panel_events import (
     PanelAnswered,
     PanelBusError,
     PanelEmergency,
-    PanelLost,
     PanelOnline,
 )
 from drivers.panel_sdo import KeypadSetup
@@ -35,10 +35,10 @@ class PanelFrames:
     """Frames in; the attributes are `PanelDriver`'s."""
 
     codec: Any
-    keypad: Any
-    link: Any
-    network: Any
-    desk: Any
+    _keypad: Any
+    _link: Any
+    _network: Any
+    _desk: Any
     log: Any
     _counters: Any
     _desk_lock: Any
@@ -57,7 +57,7 @@ class PanelFrames:
         if msg.is_remote_frame or msg.is_extended_id:
             self._counters.bump("ignored")
             return
-        if self.keypad is not None and msg.arbitration_id == self.keypad.tpdo_id:
+        if self._keypad is not None and msg.arbitration_id == self._keypad.tpdo_id:
             self._keys(msg, now)
             return
         try:
@@ -68,8 +68,8 @@ class PanelFrames:
         ours = isinstance(frame, Emcy) or (
             isinstance(frame, Heartbeat) and frame.node == self.codec.node)
         if ours:  # canopen's NMT master and EMCY consumer take it from here (callbacks below)
-            self.network.notify(msg.arbitration_id, bytes(msg.data), now)
-        elif isinstance(frame, Button) and self.keypad is None:
+            self._network.notify(msg.arbitration_id, bytes(msg.data), now)
+        elif isinstance(frame, Button) and self._keypad is None:
             self._button(frame, now)
         else:  # unknown ids, and frames only the controller sends (another controller?)
             self._counters.bump("ignored")
@@ -82,15 +82,10 @@ class PanelFrames:
         e = classify(msg.arbitration_id, bytes(msg.data))
         if e.bus_off:
             self._counters.bump("bus_offs")
-            self.link.restart(f"{e.reason}: restarting the interface")
+            self._link.restart(f"{e.reason}: restarting the interface")
             self._off_at_opens = self._counters["opens"]
-            if self.online or not self._lost_reported:
-                self.online, self._operational, self._lost_reported = False, False, True
-                self.panel_state = None
-                self._counters.bump("panel_lost")
-                if isinstance(self._setup, KeypadSetup):
-                    self._setup.configured = False
-                self._events.append(PanelLost(f"{e.reason}; the interface is restarted"))
+            if self._online or not self._lost_reported:
+                self._lose(f"{e.reason}; the interface is restarted")
             self._last_hb_in = None
             self._started = now  # the heartbeat timeout counts from the restart
         last = self._bus_errors_at.get(e.state)
@@ -102,7 +97,7 @@ class PanelFrames:
     def _button(self, frame: Button, now: float) -> None:
         self._operational = True  # CiA 301: only an operational node sends PDOs
         with self._desk_lock:
-            press, replies = self.desk.frame(frame, now)
+            press, replies = self._desk.frame(frame, now)
         for r in replies:
             self._reply(r)
             self._answered(r, _WHY.get(r.result, "refused by the panel driver"))
@@ -111,9 +106,9 @@ class PanelFrames:
 
     def _keys(self, msg: can.Message, now: float) -> None:
         """The keypad's key TPDO: its rising edges as button frames (profile keypad)."""
-        assert self.keypad is not None
+        assert self._keypad is not None
         try:
-            buttons = self.keypad.frame(bytes(msg.data), now)
+            buttons = self._keypad.frame(bytes(msg.data), now)
         except ValueError as e:  # shorter than its mapping: counted and ignored (CiA 301)
             self._counters.bump("malformed")
             self._counters.bump("bad_length")
@@ -142,9 +137,9 @@ class PanelFrames:
         now = self.clock()
         self._counters.bump("heartbeats")
         self._last_hb_in = now
-        before, self.panel_state = self.panel_state, state
-        if not self.online:
-            self.online, self._lost_reported = True, False
+        before, self._panel_state = self._panel_state, state
+        if not self._online:
+            self._online, self._lost_reported = True, False
             self._events.append(PanelOnline(state))
             self.log.info("panel online", state=state)
         if state == NodeState.BOOT:
@@ -172,7 +167,7 @@ class PanelFrames:
         ev = PanelEmergency(e.code, e.register, bytes(e.data), e.get_desc())
         self._last_emergency = ev
         self._counters.bump("emergency_resets" if ev.reset else "emergencies")
-        del self.remote.emcy.log[:-100]
+        del self._remote.emcy.log[:-100]
         self._events.append(ev)
         log = self.log.info if ev.reset else self.log.warning
         log("panel emergency", code=f"{e.code:#06x}", register=e.register,

@@ -24,14 +24,13 @@ import canopen
 
 from cellctl.logs import get_logger
 from drivers.panel_codec import Button, ButtonCommand, CellState, Display, Reply, ReplyResult
+from drivers.panel_contract import COMMAND_OF, MESSAGE_OF, STEP_ROLES
 
 KEYS_INDEX = 0x6000  # CiA 401 digital inputs, 8 keys per sub-index
 LED_COLOURS = {(0x2100, 1): "red", (0x2100, 2): "green", (0x2100, 3): "blue",
                (0x2101, 1): "blink", (0x2102, 1): "brightness"}
 DEFAULT_EDS = Path(__file__).with_name("keypad.eds")
 REFRESH_S = 1.0  # the LEDs are re-sent this often (a keypad that rebooted lights up again)
-COMMAND_OF = {"done": ButtonCommand.DONE, "delegate": ButtonCommand.DELEGATE,
-              "reassign": ButtonCommand.REASSIGN}
 log = get_logger("cellctl.drivers.panel", agent="human")
 
 
@@ -168,7 +167,7 @@ class Keypad:
         if role is None:
             log.info("key without a role pressed", key=key)
             return None
-        if role in ("next_task", "prev_task"):
+        if role in STEP_ROLES:
             if self.choices:
                 step = 1 if role == "next_task" else -1
                 self.selected = (self.selected + step) % len(self.choices)
@@ -195,8 +194,7 @@ class Keypad:
 
     def reply(self, r: Reply, now: float) -> None:
         """The answer to a press: its key flashes (accepted, refused, no answer)."""
-        role = {ButtonCommand.DONE: "done", ButtonCommand.DELEGATE: "delegate",
-                ButtonCommand.REASSIGN: "reassign"}.get(ButtonCommand(r.command)) \
+        role = MESSAGE_OF.get(ButtonCommand(r.command)) \
             if r.command in tuple(ButtonCommand) else None
         key = self.config.keys.get(role or "")
         if key is None:
@@ -219,7 +217,7 @@ class Keypad:
             if self.robot:
                 lit.append("reassign")
             if len(self.choices) > 1:
-                lit += ["next_task", "prev_task"]
+                lit += list(STEP_ROLES)
             for role in lit:
                 key = self.config.keys.get(role)
                 if key is not None:

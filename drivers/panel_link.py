@@ -18,17 +18,15 @@ import socket
 import threading
 import time
 from collections.abc import Callable, Mapping
-from typing import Any
+from typing import Any, Protocol
 
 import can
 import canopen
 
 from cellctl.logs import get_logger
+from drivers.panel_contract import DRIVER_KEYS
 from drivers.panel_events import Counters
 
-# `[panel]` keys the driver itself reads; every other key goes to can.Bus as it is.
-DRIVER_KEYS = {"node_id", "heartbeat_timeout_ms", "controller_node", "sdo_setup", "profile",
-               "eds", "keys", "leds", "debounce_ms"}
 PROBE_TIMEOUT_S = 0.2
 RECV_TIMEOUT_S = 0.05
 SPIN_CPU_SHARE = 0.1  # a recv that returned nothing but used this share of its wall time spins
@@ -71,19 +69,35 @@ def is_tx_full(e: BaseException) -> bool:
         code == errno.ENOBUFS or "no buffer space" in text or "transmit buffer full" in text)
 
 
-class _LinkNetwork(canopen.Network):
-    """A canopen Network whose every send (NMT, SDO, ours) goes through the link."""
+class Link(Protocol):
+    """What the panel driver's logic needs of its transport (any back-end's link)."""
 
-    def __init__(self, link: PanelLink) -> None:
+    network: canopen.Network  # canopen's NMT master, EMCY consumer and SDO client sit on it
+    direct_ids: frozenset[int]  # ids fed to canopen at once (SDO answers while one runs)
+    reason: str  # why the link is not up ("open" when it is)
+    tx_full: bool  # sends refused: nobody acknowledges
+
+    @property
+    def up(self) -> bool: ...
+    def send(self, arbitration_id: int, data: bytes) -> bool: ...
+    def reopen(self, reason: str) -> None: ...
+    def restart(self, reason: str) -> None: ...
+
+
+class LinkNetwork(canopen.Network):
+    """A canopen Network whose every send (NMT, SDO, ours) goes through a link's `send`."""
+
+    def __init__(self, send: Callable[[int, bytes], bool]) -> None:
         super().__init__()
-        self.link = link
+        self.sink = send
 
     def send_message(self, can_id: int, data: bytes, remote: bool = False) -> None:
-        self.link.send(can_id, bytes(data))
+        self.sink(can_id, bytes(data))
 
 
 class PanelLink:
-    """A python-can bus that survives its transport: errors are counted, never raised."""
+    """A python-can bus that survives its transport: errors are counted, never raised (the
+    CAN back-end's `Link`)."""
 
     def __init__(self, factory: BusFactory, counters: Counters, on_frame: OnFrame,
                  direct_ids: frozenset[int] = frozenset()) -> None:
@@ -91,7 +105,7 @@ class PanelLink:
         self.counters = counters
         self.on_frame = on_frame
         self.direct_ids = direct_ids  # fed to canopen from the reader (SDO while a transfer runs)
-        self.network = _LinkNetwork(self)
+        self.network = LinkNetwork(self.send)
         self.reason = "not opened yet"
         self.tx_full = False
         self._bus: can.BusABC | None = None

@@ -16,7 +16,7 @@ import canopen
 
 from cellctl.logs import get_logger
 from drivers.panel_events import Counters
-from drivers.panel_link import PanelLink
+from drivers.panel_link import Link
 
 PRODUCER_INDEX, CONSUMER_INDEX = 0x1017, 0x1016
 
@@ -26,7 +26,7 @@ log = get_logger("cellctl.drivers.panel", agent="human")
 class PanelSetup:
     """One set-up at a time, started on each boot-up of the panel."""
 
-    def __init__(self, remote: canopen.RemoteNode, link: PanelLink, counters: Counters,
+    def __init__(self, remote: canopen.RemoteNode, link: Link, counters: Counters,
                  controller: int, heartbeat_ms: int, consumer_ms: int) -> None:
         self.remote = remote
         self.link = link
@@ -75,7 +75,7 @@ class KeypadSetup(PanelSetup):
     0x1017 is set. Each step is checked and reported; a step the device refuses is reported
     and the next one tried (the EDS's defaults then stand); no SDO answer at all stops it."""
 
-    def __init__(self, remote: canopen.RemoteNode, link: PanelLink, counters: Counters,
+    def __init__(self, remote: canopen.RemoteNode, link: Link, counters: Counters,
                  controller: int, heartbeat_ms: int, consumer_ms: int, maps: list,
                  report: Callable[[list[dict[str, object]]], None]) -> None:
         super().__init__(remote, link, counters, controller, heartbeat_ms, consumer_ms)

@@ -26,6 +26,7 @@ import can
 from cellctl.core.model import Agent, Cell
 from cellctl.core.scenario import NOMINAL, Scenario, ScenarioEvent
 from cellctl.logs import get_logger
+from drivers.panel_contract import DEFAULT_KEYS
 from sim_bus.keypad_node import EDS, KeypadNode
 from sim_bus.panel_sim import OnWork
 
@@ -37,7 +38,7 @@ ANSWER_WATCH_S = 1.6  # the LED is watched this long after a press
 DONE_RETRY_S = 2.0  # the screen still shows a finished task: DONE again
 FEED_EVERY_S = 0.03
 REOPEN_S = 0.5
-DEFAULT_KEYS = {"done": 1, "delegate": 2, "reassign": 3, "next_task": 4, "prev_task": 5}
+
 
 
 class ScreenFeed:

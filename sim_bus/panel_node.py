@@ -29,6 +29,7 @@ from drivers.panel_codec import (
     EMCY_PDO_LENGTH,
     HEARTBEAT_PERIOD_S,
     Button,
+    ButtonCommand,
     Display,
     FrameError,
     Heartbeat,
@@ -40,6 +41,7 @@ from drivers.panel_codec import (
     Reply,
     frame_length,
 )
+from drivers.panel_contract import key_of
 
 log = get_logger("cellctl.sim_bus.panel", agent="human")
 
@@ -139,6 +141,7 @@ class PanelNode:
         self.display: Display | None = None  # None: nothing shown since (re)boot
         self.leds = Leds()
         self.replies: list[Reply] = []
+        self.seq = 0  # the next button frame's sequence number (b3, rolling)
         self._ctrl_seen: float | None = None
         self._ctrl_missing = False
         self._booted = False
@@ -177,6 +180,14 @@ class PanelNode:
             return False
         self.network.send_message(*self.codec.encode(b))
         return True
+
+    def press(self, command: ButtonCommand, task: int) -> Button:
+        """A key pressed: the button frame with the next rolling sequence number and the
+        command's key, sent while operational (the number is used up either way)."""
+        b = Button(int(command), task, self.seq, key_of(command))
+        self.seq = (self.seq + 1) & 0xFF
+        self.send_button(b)
+        return b
 
     # --- frames in --------------------------------------------------------------------------
     def receive(self, msg: can.Message, now: float) -> None:

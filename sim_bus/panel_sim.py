@@ -28,13 +28,13 @@ from cellctl.core.model import Agent, Cell
 from cellctl.core.scenario import NOMINAL, Scenario, ScenarioEvent
 from cellctl.logs import get_logger
 from drivers.panel_codec import (
-    Button,
     ButtonCommand,
     Display,
     Leds,
     NodeState,
     PanelCodec,
 )
+from drivers.panel_contract import DRIVER_KEYS
 from sim_bus.panel_node import PanelNode
 
 log = get_logger("cellctl.sim_bus.panel", agent="human")
@@ -47,14 +47,11 @@ CONTROLLER_SILENT_S = 1.0  # no controller heartbeat for this long: reopen the b
 REOPEN_S = 0.5
 WARN_EVERY_S = 5.0  # "bus not available" is a warning at most this often while retrying
 OnWork = Callable[[str, float, float], None]  # (task, start, duration) in clock seconds
-_KEYS = {ButtonCommand.DONE: 1, ButtonCommand.DELEGATE: 2, ButtonCommand.REASSIGN: 3}
-_PANEL_KEYS = {"node_id", "heartbeat_timeout_ms", "controller_node", "sdo_setup", "profile",
-               "eds", "keys", "leds", "debounce_ms"}
 
 
 def panel_bus_options(panel: Mapping[str, Any], **overrides: Any) -> dict[str, Any]:
     """can.Bus options from a `[panel]` table, overridden by command-line options."""
-    opts = {k: v for k, v in panel.items() if k not in _PANEL_KEYS}
+    opts = {k: v for k, v in panel.items() if k not in DRIVER_KEYS}
     opts.update({k: v for k, v in overrides.items() if v is not None})
     opts.setdefault("interface", "socketcand")
     opts.setdefault("channel", "can0")
@@ -143,7 +140,6 @@ class SimOperator:
         self._next_reboot: float | None = None
         self._now = clock()
         self.log = OperatorLog()
-        self._seq = 0
         self._work: _Work | None = None
         self._finished: dict[tuple[int, int], float] = {}  # (job, task) -> last DONE press
         self._job_start: dict[int, float] = {}
@@ -273,13 +269,13 @@ class SimOperator:
     # --- the person -----------------------------------------------------------------------------
     def press(self, command: ButtonCommand, task: int, now: float | None = None) -> Press:
         now = self.clock() if now is None else now
-        seq = self._seq
-        self._seq = (self._seq + 1) & 0xFF
-        p = Press(now, command, task, seq)
+        operational = self.node.operational
+        b = self.node.press(command, task)
+        p = Press(now, command, task, b.seq)
         self.log.presses.append(p)
-        log.info("press", command=command.name, task=task, seq=seq, job=self.display.job)
-        if not self.node.send_button(Button(int(command), task, seq, _KEYS[command])):
-            log.info("key pressed while the panel is not operational", seq=seq)
+        log.info("press", command=command.name, task=task, seq=b.seq, job=self.display.job)
+        if not operational:
+            log.info("key pressed while the panel is not operational", seq=b.seq)
         return p
 
     def _operate(self, now: float) -> None:

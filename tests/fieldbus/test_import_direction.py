@@ -16,7 +16,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 
 SIM_BUS_MAY_IMPORT = {
-    "drivers.ur_registers", "drivers.panel_codec",
+    "drivers.ur_registers", "drivers.panel_codec", "drivers.panel_contract",
     "cellctl.core.model", "cellctl.core.cellfile", "cellctl.core.scenario", "cellctl.core.errors",
     "cellctl.logs",
 }

@@ -15,6 +15,7 @@ import canopen
 import pytest
 
 from drivers.panel import ButtonPress, PanelDriver
+from drivers.panel_can import CanPanel
 from drivers.panel_codec import CellState, ReplyResult
 from drivers.panel_events import PanelConfigured
 from drivers.panel_keypad import DEFAULT_EDS, KeypadConfig
@@ -42,7 +43,7 @@ def rig():
     net.add_node(local)
     local.nmt.state = "PRE-OPERATIONAL"  # a node that booted before the controller
     cfg = KeypadConfig(eds=DEFAULT_EDS, keys=KEYS, debounce_s=0.05)
-    driver = PanelDriver(lambda: can.Bus(interface="virtual", channel=channel), [1, 2, 3, 4],
+    driver = CanPanel(lambda: can.Bus(interface="virtual", channel=channel), [1, 2, 3, 4],
                          node=NODE, keypad=cfg)
     events: list = []
     yield net, local, driver, events

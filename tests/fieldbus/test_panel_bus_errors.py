@@ -10,8 +10,8 @@ import uuid
 import can
 import pytest
 
-from drivers.panel import PanelDriver
 from drivers.panel_buserrors import classify
+from drivers.panel_can import CanPanel
 from drivers.panel_events import PanelBusError, PanelLost, PanelOnline
 
 pytestmark = pytest.mark.timeout(60)
@@ -39,7 +39,7 @@ def test_bus_off_restarts_the_interface_and_the_panel_comes_back() -> None:
         opened.append(1)
         return can.Bus(interface="virtual", channel=channel)
 
-    driver = PanelDriver(factory, [1, 2], node=0x15, sdo_setup=False)
+    driver = CanPanel(factory, [1, 2], node=0x15, sdo_setup=False)
     events: list = []
     try:
         driver.start()

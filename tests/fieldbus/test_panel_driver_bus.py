@@ -20,6 +20,7 @@ import can
 import pytest
 
 from drivers.panel import ButtonPress, PanelDriver, PanelEmergency, PanelLost, PanelOnline
+from drivers.panel_can import CanPanel
 from drivers.panel_codec import ButtonCommand, CellState, NodeState, ReplyResult
 
 NUMBERS = (1, 2, 3, 40)
@@ -109,7 +110,7 @@ def rig(request: pytest.FixtureRequest) -> Iterator[Rig]:
     else:
         opts = {"interface": "virtual", "channel": f"panel-{uuid.uuid4().hex}"}
     clock = Clock()
-    driver = PanelDriver(lambda: can.Bus(**opts), NUMBERS, node=P, heartbeat_timeout_s=1.0,
+    driver = CanPanel(lambda: can.Bus(**opts), NUMBERS, node=P, heartbeat_timeout_s=1.0,
                          clock=clock, sdo_setup=False)
     peer = can.Bus(**opts)
     r = Rig(driver, peer, clock)

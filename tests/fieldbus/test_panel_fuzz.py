@@ -15,7 +15,8 @@ import can
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from drivers.panel import ButtonPress, PanelDriver
+from drivers.panel import ButtonPress
+from drivers.panel_can import CanPanel
 from drivers.panel_codec import ReplyResult
 
 PANEL_IDS = [0x000, 0x095, 0x195, 0x215, 0x315, 0x415, 0x595, 0x701, 0x715, 0x196, 0x714]
@@ -45,7 +46,7 @@ def wait_until(cond: Callable[[], bool], timeout: float = 30.0) -> bool:
 def test_arbitrary_frames_never_escape_and_are_counted(batch: list[tuple[int, bytes, bool,
                                                                           bool]]) -> None:
     channel = f"fuzz-{uuid.uuid4().hex}"
-    driver = PanelDriver(lambda: can.Bus(interface="virtual", channel=channel), (1, 2, 3, 40),
+    driver = CanPanel(lambda: can.Bus(interface="virtual", channel=channel), (1, 2, 3, 40),
                          heartbeat_timeout_s=1e6, sdo_setup=False)
     peer = can.Bus(interface="virtual", channel=channel)
     try:

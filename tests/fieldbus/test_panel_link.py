@@ -23,6 +23,7 @@ import pytest
 
 from cellctl.core.cellfile import load_cell
 from drivers.panel import PanelDriver, PanelLost
+from drivers.panel_can import CanPanel
 from drivers.panel_link import is_tx_full
 
 
@@ -67,7 +68,7 @@ class SpinningBus(can.BusABC):
 
 def test_heartbeat_keeps_its_period_while_the_caller_stalls() -> None:
     channel = f"hb-{uuid.uuid4().hex}"
-    d = PanelDriver(lambda: can.Bus(interface="virtual", channel=channel), (1,),
+    d = CanPanel(lambda: can.Bus(interface="virtual", channel=channel), (1,),
                     sdo_setup=False)
     peer = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
     try:
@@ -106,7 +107,7 @@ def test_full_transmit_queue_is_reported_once_not_a_reconnect_loop() -> None:
         buses.append(TxFullBus())
         return buses[-1]
 
-    d = PanelDriver(factory, (1,), heartbeat_timeout_s=0.3, sdo_setup=False)
+    d = CanPanel(factory, (1,), heartbeat_timeout_s=0.3, sdo_setup=False)
     try:
         d.poll()
         assert wait_until(lambda: d.counters["tx_full"] >= 8, timeout=30.0)  # ~1.6 s of beats
@@ -147,7 +148,7 @@ def test_a_spinning_transport_is_dropped_and_reopened_with_backoff(
         opened.append(time.monotonic())
         return SpinningBus()
 
-    d = PanelDriver(factory, (1,), heartbeat_timeout_s=0.5, sdo_setup=False)
+    d = CanPanel(factory, (1,), heartbeat_timeout_s=0.5, sdo_setup=False)
     try:
         d.poll()
         assert wait_until(lambda: d.counters["spins"] >= 2, timeout=30.0)
@@ -166,7 +167,7 @@ def test_controller_side_never_waits_on_a_bus_that_will_not_open() -> None:
         release.wait(120.0)  # a connect hanging until the test lets it fail
         raise can.CanInterfaceNotImplementedError("no such bus")
 
-    d = PanelDriver(factory, (1, 2), sdo_setup=False)
+    d = CanPanel(factory, (1, 2), sdo_setup=False)
     calls_done = threading.Event()
 
     def scan() -> None:

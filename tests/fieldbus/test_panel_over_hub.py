@@ -15,6 +15,7 @@ import can
 
 from cellctl.core.cellfile import load_cell
 from drivers.panel import ButtonPress, PanelDriver, PanelEvent, PanelLost, PanelOnline
+from drivers.panel_can import CanPanel
 from drivers.panel_codec import CellState, NodeState, PanelCodec, Reply, ReplyResult
 from drivers.panel_link import open_bus
 
@@ -27,7 +28,7 @@ HEARTBEAT_TIMEOUT_S = 1.0
 def driver_for(port: int) -> PanelDriver:
     cell = load_cell(CELL)
     opts = {"interface": "socketcand", "channel": "can0", "host": "127.0.0.1", "port": port}
-    return PanelDriver(lambda: open_bus(opts), [t.number for t in cell.tasks.values()],
+    return CanPanel(lambda: open_bus(opts), [t.number for t in cell.tasks.values()],
                        node=0x15, heartbeat_timeout_s=HEARTBEAT_TIMEOUT_S)
 
 

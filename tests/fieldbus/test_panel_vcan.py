@@ -14,6 +14,7 @@ import can
 
 from cellctl.core.cellfile import load_cell
 from drivers.panel import ButtonPress, PanelDriver, PanelEvent, PanelLost, PanelOnline
+from drivers.panel_can import CanPanel
 from drivers.panel_codec import CellState, NodeState, PanelCodec, Reply, ReplyResult
 
 DATA = Path(__file__).resolve().parent / "data"
@@ -38,7 +39,7 @@ def operator(spawn: Any, opts: dict[str, str]) -> Any:
 
 def driver(opts: dict[str, str]) -> PanelDriver:
     numbers = [t.number for t in load_cell(CELL).tasks.values()]
-    return PanelDriver(lambda: can.Bus(**opts), numbers, node=0x15, heartbeat_timeout_s=0.6)
+    return CanPanel(lambda: can.Bus(**opts), numbers, node=0x15, heartbeat_timeout_s=0.6)
 
 
 def test_done_end_to_end_over_vcan0(vcan0: dict[str, str], spawn: Any) -> None:
