@@ -28,6 +28,7 @@ from cellctl.core.scenario import NOMINAL, Scenario, ScenarioEvent
 from cellctl.logs import get_logger
 from drivers.panel_contract import DEFAULT_KEYS
 from sim_bus.keypad_node import EDS, KeypadNode
+from sim_bus.panel_operator import NodeBus, Trigger, arm, run_operator
 from sim_bus.panel_sim import OnWork
 
 log = get_logger("cellctl.sim_bus.keypad", agent="human")
@@ -37,7 +38,6 @@ GAP_S = 0.15  # between two presses of a sequence
 ANSWER_WATCH_S = 1.6  # the LED is watched this long after a press
 DONE_RETRY_S = 2.0  # the screen still shows a finished task: DONE again
 FEED_EVERY_S = 0.03
-REOPEN_S = 0.5
 
 
 
@@ -73,13 +73,6 @@ class _Work:
 
 
 @dataclass
-class _Trigger:
-    event: ScenarioEvent
-    due: float | None = None
-    fired: bool = False
-
-
-@dataclass
 class KeyLog:
     presses: list[tuple[float, str, str | None]] = field(default_factory=list)  # t, role, task
     retries: int = 0
@@ -97,76 +90,32 @@ class KeypadOperator:
         self.cell, self.scenario, self.speed, self.clock = cell, scenario, speed, clock
         self.keys = dict(keys or panel.get("keys") or DEFAULT_KEYS)
         self.node_id = node or int(panel.get("node_id", 0x15))
-        self.factory = bus_factory
-        self.bus: can.BusABC | None = None
-        self.node = KeypadNode(self.node_id, self._send, eds)
+        self.link = NodeBus(bus_factory, log, "keypad", lambda now: self.node.boot(now),
+                            warn=False)
+        self.node = KeypadNode(self.node_id, self.link.send, eds)
         self.feed = ScreenFeed(screen_url)
         self.on_work = on_work
         self.log = KeyLog()
-        self._next_open = 0.0
         self._work: _Work | None = None
         self._finished: dict[tuple[str, str], float] = {}
         self._plan: list[tuple[float, int, bool]] = []  # (at, key, down)
         self._watch: tuple[int, float, str, str | None] | None = None  # key, until, role, task
         self._job_start: dict[str, float] = {}
-        self._triggers = [_Trigger(e) for e in scenario.events if e.source is Agent.HUMAN]
+        self._triggers = [Trigger(e) for e in scenario.events if e.source is Agent.HUMAN]
         self._waiting: list[tuple[ScenarioEvent, float]] = []
-
-    # bus ------------------------------------------------------------------------------------
-    def _send(self, arb: int, data: bytes) -> None:
-        if self.bus is None:
-            return
-        try:
-            self.bus.send(can.Message(arbitration_id=arb, data=data, is_extended_id=False))
-        except Exception as e:  # noqa: BLE001 - BrokenPipeError, CanError: reopen
-            self._drop(f"send failed: {type(e).__name__}: {e}")
-
-    def _drop(self, why: str) -> None:
-        if self.bus is not None:
-            try:
-                self.bus.shutdown()
-            except Exception:  # noqa: BLE001, S110 - a dead bus may not close cleanly
-                pass
-        self.bus = None
-        self._next_open = time.monotonic() + REOPEN_S
-        log.warning("keypad bus dropped", reason=why)
-
-    def _ensure_bus(self, now: float) -> bool:
-        if self.bus is not None:
-            return True
-        if time.monotonic() < self._next_open:
-            return False
-        try:
-            self.bus = self.factory()
-        except Exception as e:  # noqa: BLE001 - not there yet: retry
-            self._next_open = time.monotonic() + REOPEN_S
-            log.debug("keypad bus not available", reason=str(e))
-            return False
-        self.node.boot(now)  # power-on on the new bus: the boot-up message
-        return True
 
     def close(self) -> None:
         self.feed.close()
-        if self.bus is not None:
-            self.bus.shutdown()
-            self.bus = None
+        self.link.close()
 
     # the loop step --------------------------------------------------------------------------
     def poll(self, now: float | None = None) -> None:
         now = self.clock() if now is None else now
-        if not self._ensure_bus(now):
+        if not self.link.ensure(now):
             return
-        for _ in range(2000):
-            if self.bus is None:
-                return
-            try:
-                msg = self.bus.recv(timeout=0)
-            except Exception as e:  # noqa: BLE001 - parse error or dead socket
-                self._drop(f"receive failed: {e}")
-                return
-            if msg is None:
-                break
-            self.node.receive(msg, now)
+        self.link.drain(lambda msg: self.node.receive(msg, now))
+        if self.link.bus is None:
+            return
         self.node.step(now)
         self._keys(now)
         self._answer(now)
@@ -240,11 +189,7 @@ class KeypadOperator:
         self._fire(s, now)
 
     def _arm(self, kind: str, task: str, job: str, now: float) -> None:
-        for t in self._triggers:
-            e = t.event
-            if (not t.fired and t.due is None and e.job == job and e.when.kind == kind
-                    and e.when.task == task):
-                t.due = now + e.delay / self.speed
+        arm(self._triggers, kind, task, job, now, self.speed)
 
     def _fire(self, s: Mapping[str, Any], now: float) -> None:
         for t in self._triggers:
@@ -277,17 +222,4 @@ class KeypadOperator:
                 self.press("delegate", e.task, now)
 
 
-def run_keypad(op: KeypadOperator, period_s: float = 0.01,
-               stop: Callable[[], bool] = lambda: False) -> None:
-    deadline = time.monotonic()
-    try:
-        while not stop():
-            op.poll()
-            deadline += period_s
-            delay = deadline - time.monotonic()
-            if delay > 0:
-                time.sleep(delay)
-            else:
-                deadline = time.monotonic()
-    finally:
-        op.close()
+run_keypad = run_operator  # the loop every simulated operator steps in

@@ -16,16 +16,14 @@ Limits of what an operator can see: `on_start` triggers fire for tasks the displ
 
 from __future__ import annotations
 
-import socket
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
 
 import can
 
 from cellctl.core.model import Agent, Cell
-from cellctl.core.scenario import NOMINAL, Scenario, ScenarioEvent
+from cellctl.core.scenario import NOMINAL, Scenario
 from cellctl.logs import get_logger
 from drivers.panel_codec import (
     ButtonCommand,
@@ -34,8 +32,20 @@ from drivers.panel_codec import (
     NodeState,
     PanelCodec,
 )
-from drivers.panel_contract import DRIVER_KEYS
 from sim_bus.panel_node import PanelNode
+from sim_bus.panel_operator import (
+    NodeBus,
+    Trigger,
+    UnknownInterface,
+    arm,
+    check_interface,
+    open_panel_bus,
+    panel_bus_options,
+    run_operator,
+)
+
+__all__ = ["OnWork", "OperatorLog", "Press", "SimOperator", "UnknownInterface",
+           "check_interface", "open_panel_bus", "panel_bus_options", "run_operator"]
 
 log = get_logger("cellctl.sim_bus.panel", agent="human")
 
@@ -44,41 +54,7 @@ DONE_RETRY_S = 1.0  # the display still shows a finished task: press DONE again 
 PRESS_AGAIN_S = 1.0  # a DELEGATE/REASSIGN with no answer: pressed again after this
 PRESS_TRIES = 3  # ... at most this many times in all, as a person would
 CONTROLLER_SILENT_S = 1.0  # no controller heartbeat for this long: reopen the bus
-REOPEN_S = 0.5
-WARN_EVERY_S = 5.0  # "bus not available" is a warning at most this often while retrying
 OnWork = Callable[[str, float, float], None]  # (task, start, duration) in clock seconds
-
-
-def panel_bus_options(panel: Mapping[str, Any], **overrides: Any) -> dict[str, Any]:
-    """can.Bus options from a `[panel]` table, overridden by command-line options."""
-    opts = {k: v for k, v in panel.items() if k not in DRIVER_KEYS}
-    opts.update({k: v for k, v in overrides.items() if v is not None})
-    opts.setdefault("interface", "socketcand")
-    opts.setdefault("channel", "can0")
-    return opts
-
-
-class UnknownInterface(ValueError):
-    """No python-can interface of that name: retrying cannot help."""
-
-
-def check_interface(opts: Mapping[str, Any]) -> None:
-    """Refuse an interface python-can does not know (it would fail the same way forever)."""
-    name = opts.get("interface")
-    if name not in can.interfaces.VALID_INTERFACES:
-        known = ", ".join(sorted(can.interfaces.VALID_INTERFACES))
-        raise UnknownInterface(f"unknown python-can interface {name!r} (known: {known})")
-
-
-def open_panel_bus(opts: Mapping[str, Any]) -> can.BusABC:
-    """Open the bus; a socketcand hub is probed first (python-can would retry for 10 s)."""
-    check_interface(opts)
-    o = dict(opts)
-    if o.get("interface") == "socketcand":
-        o["port"] = int(o.get("port", 29536))
-        with socket.create_connection((o.get("host", "127.0.0.1"), o["port"]), timeout=0.2):
-            pass
-    return can.Bus(**o)
 
 
 @dataclass
@@ -102,17 +78,9 @@ class _Work:
 
 
 @dataclass
-class _Trigger:
-    event: ScenarioEvent
-    due: float | None = None
-    fired: bool = False
-
-
-@dataclass
 class OperatorLog:
     presses: list[Press] = field(default_factory=list)
     worked: list[tuple[int, str, float, float]] = field(default_factory=list)  # job, task, s, e
-    reopens: int = 0
     reboots: int = 0
 
 
@@ -130,73 +98,32 @@ class SimOperator:
         self.speed = speed
         self.codec = PanelCodec(node or int(panel.get("node_id", 0x15)),
                                 int(panel.get("controller_node", 0x01)))
-        self.factory = bus_factory
         self.clock = clock
         self.on_work = on_work
         self.done_retry_s = done_retry_s
-        self.bus: can.BusABC | None = None
-        self.node = PanelNode(self.codec, self._send_raw)
+        self.link = NodeBus(bus_factory, log, "panel", self._opened)
+        self.node = PanelNode(self.codec, self.link.send)
         self.reboot_every_s = reboot_every_s
         self._next_reboot: float | None = None
-        self._now = clock()
         self.log = OperatorLog()
         self._work: _Work | None = None
         self._finished: dict[tuple[int, int], float] = {}  # (job, task) -> last DONE press
         self._job_start: dict[int, float] = {}
-        self._triggers = [_Trigger(e) for e in scenario.events if e.source is Agent.HUMAN]
-        self._next_open = 0.0
+        self._triggers = [Trigger(e) for e in scenario.events if e.source is Agent.HUMAN]
         self._last_ctrl: float | None = None
         self._opened_at = 0.0
-        self._open_failures = 0
-        self._warned_at: float | None = None
 
     # --- bus ----------------------------------------------------------------------------------
-    def _ensure_bus(self, now: float) -> bool:
-        if self.bus is not None:
-            return True
-        if now < self._next_open:
-            return False
-        try:
-            self.bus = self.factory()
-        except UnknownInterface:
-            raise
-        except Exception as e:  # noqa: BLE001 - python-can raises many kinds; retry later
-            self._next_open = now + REOPEN_S
-            self._open_failures += 1
-            if self._warned_at is None or now - self._warned_at >= WARN_EVERY_S:
-                self._warned_at = now
-                log.warning("panel bus not available, retrying", reason=str(e),
-                            attempts=self._open_failures, retry_every_s=REOPEN_S)
-            return False
-        if self._open_failures:
-            log.info("panel bus open", after_attempts=self._open_failures + 1)
-        self._open_failures, self._warned_at = 0, None
+    def _opened(self, now: float) -> None:
         self._opened_at = now
         self._last_ctrl = None
         if self._next_reboot is None:  # power-on: the boot-up message on the new bus
             self.node.boot(now)
             self._next_reboot = now + self.reboot_every_s if self.reboot_every_s else -1.0
-        return True
 
-    def _drop(self, now: float, reason: str) -> None:
-        if self.bus is not None:
-            try:
-                self.bus.shutdown()
-            except Exception:  # noqa: BLE001, S110 - a dead bus may not close cleanly
-                pass
-        self.bus = None
-        self.log.reopens += 1
-        self._next_open = now + REOPEN_S
-        log.warning("panel bus dropped", reason=reason)
-
-    def _send_raw(self, arb: int, data: bytes) -> None:
-        """The node's every frame (heartbeat, boot-up, SDO, EMCY, buttons)."""
-        if self.bus is None:
-            return
-        try:
-            self.bus.send(can.Message(arbitration_id=arb, data=data, is_extended_id=False))
-        except Exception as e:  # noqa: BLE001 - BrokenPipeError from socketcand, CanError
-            self._drop(self._now, f"send failed: {type(e).__name__}: {e}")
+    @property
+    def bus(self) -> can.BusABC | None:
+        return self.link.bus
 
     # --- what the node shows -------------------------------------------------------------------
     @property
@@ -219,22 +146,20 @@ class SimOperator:
         self.node.reboot(now)
 
     def close(self) -> None:
-        if self.bus is not None:
-            self.bus.shutdown()
-            self.bus = None
+        self.link.close()
 
     # --- the loop step -------------------------------------------------------------------------
     def poll(self, now: float | None = None) -> None:
         now = self.clock() if now is None else now
-        self._now = now
-        if not self._ensure_bus(now):
+        if not self.link.ensure(now):
             return
-        self._receive(now)
+        if self.link.drain(lambda msg: self._receive(msg, now)):
+            self._replies()  # (only after a full step's worth of frames: as it always was)
         if self.bus is None:
             return
         silent_since = self._last_ctrl if self._last_ctrl is not None else self._opened_at
         if now - silent_since >= CONTROLLER_SILENT_S:
-            self._drop(now, "controller silent: reopening the bus")
+            self.link.drop("controller silent: reopening the bus")
             return
         if self._next_reboot is not None and 0 <= self._next_reboot <= now:
             self._next_reboot = now + (self.reboot_every_s or 0.0)
@@ -242,21 +167,10 @@ class SimOperator:
         self.node.step(now)
         self._operate(now)
 
-    def _receive(self, now: float) -> None:
-        for _ in range(2000):
-            if self.bus is None:
-                return
-            try:
-                msg = self.bus.recv(timeout=0)
-            except Exception as e:  # noqa: BLE001 - parse error or dead socket
-                self._drop(now, f"receive failed: {e}")
-                return
-            if msg is None:
-                return
-            if msg.arbitration_id == self.codec.controller_heartbeat_id:
-                self._last_ctrl = now
-            self.node.receive(msg, now)
-        self._replies()
+    def _receive(self, msg: can.Message, now: float) -> None:
+        if msg.arbitration_id == self.codec.controller_heartbeat_id:
+            self._last_ctrl = now
+        self.node.receive(msg, now)
 
     def _replies(self) -> None:
         for r in self.node.replies:
@@ -326,12 +240,7 @@ class SimOperator:
         return self.cell.shift[job - 1] if 1 <= job <= len(self.cell.shift) else None
 
     def _arm(self, kind: str, task: str, job: int, now: float) -> None:
-        name = self._job_name(job)
-        for t in self._triggers:
-            e = t.event
-            if (not t.fired and t.due is None and e.job == name and e.when.kind == kind
-                    and e.when.task == task):
-                t.due = now + e.delay / self.speed
+        arm(self._triggers, kind, task, self._job_name(job), now, self.speed)
 
     def _fire(self, now: float) -> None:
         for t in self._triggers:
@@ -362,20 +271,3 @@ class SimOperator:
             log.info("no answer: pressing again", command=p.command.name, task=p.task,
                      tries=p.tries + 1)
             self.press(p.command, p.task, now).tries = p.tries + 1
-
-
-def run_operator(op: SimOperator, period_s: float = 0.01,
-                 stop: Callable[[], bool] = lambda: False) -> None:
-    """Step the operator to absolute deadlines until `stop()` says so."""
-    deadline = time.monotonic()
-    try:
-        while not stop():
-            op.poll()
-            deadline += period_s
-            delay = deadline - time.monotonic()
-            if delay > 0:
-                time.sleep(delay)
-            else:
-                deadline = time.monotonic()
-    finally:
-        op.close()
