@@ -337,7 +337,7 @@ class PanelDriver(PanelFrames, ABC):
             self._leds_dirty = False
 
     def _configure(self) -> None:
-        if self.sdo_setup and not getattr(self._setup, "configured", False):
+        if self.sdo_setup and not self._setup.configured:
             self._setup.start()
 
     def _reply(self, r: Reply) -> None:

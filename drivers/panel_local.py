@@ -11,8 +11,11 @@ own timers — built by the caller from the `send` this link gives it.
 Frames wait in a queue each way and are delivered in order by `poll` (and by every
 controller-side call, as the CAN back-end's worker handles an item at once): never from
 inside another delivery, so the logic is never re-entered. The controller's heartbeat goes
-out every 200 ms of the clock. No SDO set-up (canopen's SDO client waits on a thread for each
-answer): the node keeps its own heartbeat time, as a panel without SDO does.
+out every 200 ms of the clock. The SDO set-up runs in the step instead of on a thread: while
+it runs, its requests reach the node at once and the node's answers go straight to canopen's
+SDO client (as the CAN link feeds them), so the client never waits — unless the node keeps
+silent (a stopped node), when it waits its own timeout in real time and the set-up is
+counted as not taken, as over CAN.
 """
 
 from __future__ import annotations
@@ -54,6 +57,8 @@ class LocalLink:
         self.connected = True
         self.to_peer: deque[tuple[int, bytes]] = deque()
         self.to_driver: deque[tuple[int, bytes]] = deque()
+        self.at_once: Send | None = None  # the peer's receive, for the SDO set-up's requests
+        self.now: Callable[[], float] = time.monotonic
 
     @property
     def up(self) -> bool:
@@ -62,13 +67,22 @@ class LocalLink:
     def send(self, arbitration_id: int, data: bytes) -> bool:
         """A frame from the driver (NMT, heartbeat, PDOs) to the peer."""
         self.counters.bump("sent")
-        if self.connected:
+        if not self.connected:
+            return True
+        if self.direct_ids and self.at_once is not None:  # an SDO set-up runs: no queue
+            self.at_once(arbitration_id, bytes(data))
+        else:
             self.to_peer.append((arbitration_id, bytes(data)))
         return True
 
     def peer_send(self, arbitration_id: int, data: bytes) -> None:
         """A frame from the peer (its heartbeat, EMCY, button PDOs) to the driver."""
-        if self.connected:
+        if not self.connected:
+            return
+        if arbitration_id in self.direct_ids:  # an SDO answer: to canopen's client at once
+            self.counters.bump("frames")
+            self.network.notify(arbitration_id, bytes(data), self.now())
+        else:
             self.to_driver.append((arbitration_id, bytes(data)))
 
     def reopen(self, reason: str) -> None:
@@ -89,12 +103,16 @@ class LocalPanel(PanelDriver):
     def __init__(self, task_numbers: Iterable[int], peer: Callable[[Send], PanelPeer],
                  node: int = 0x15, controller: int = 0x01, heartbeat_timeout_s: float = 1.0,
                  clock: Callable[[], float] = time.monotonic, *,
-                 heartbeat_period_s: float = HEARTBEAT_PERIOD_S,
+                 sdo_setup: bool = True, heartbeat_period_s: float = HEARTBEAT_PERIOD_S,
+                 panel_heartbeat_ms: int = round(HEARTBEAT_PERIOD_S * 1000),
                  keypad: KeypadConfig | None = None) -> None:
         super().__init__(task_numbers, node, controller, heartbeat_timeout_s, clock,
-                         sdo_setup=False, heartbeat_period_s=heartbeat_period_s,
-                         keypad=keypad)
+                         sdo_setup=sdo_setup, heartbeat_period_s=heartbeat_period_s,
+                         panel_heartbeat_ms=panel_heartbeat_ms, keypad=keypad)
         self.peer = peer(self._local.peer_send)
+        self._local.now = clock
+        self._local.at_once = lambda arb, data: self.peer.receive(
+            message(arb, data, clock()), clock())
         self._running = False
         self._beat_due = 0.0
         self._beat_last: float | None = None
@@ -136,6 +154,11 @@ class LocalPanel(PanelDriver):
     @property
     def _heartbeat_gap_max_s(self) -> float:
         return self._gap_max
+
+    def _configure(self) -> None:
+        """The SDO set-up, in the step (the node answers each request at once)."""
+        if self.sdo_setup and not self._setup.configured:
+            self._setup.run()
 
     # --- one step, in order: the controller's heartbeat, the peer's timers, the logic's tick
     def _step(self, now: float) -> None:

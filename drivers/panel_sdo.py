@@ -2,8 +2,9 @@
 time (0x1017) and its consumer of the controller's heartbeat (0x1016:1). A panel without SDO,
 or one that refuses, is still driven: the set-up only logs and counts.
 
-It runs in a thread of its own, because canopen's SDO client waits for each answer; while it
-runs, the link feeds SDO answers straight to the client.
+It runs in a thread of its own (`start`), because canopen's SDO client waits for each answer;
+while it runs, the link feeds SDO answers straight to the client. In-process, where the node
+answers at once, `run` is called in the driver's step.
 """
 
 from __future__ import annotations
@@ -35,12 +36,13 @@ class PanelSetup:
                        (CONSUMER_INDEX, 1,
                         struct.pack("<I", (controller << 16) | (consumer_ms & 0xFFFF))))
         self.stop = threading.Event()
+        self.configured = False  # the keypad's: all steps checked good (the panel's: never)
         self._thread: threading.Thread | None = None
 
     def start(self) -> None:
         if self._thread is not None and self._thread.is_alive():
             return
-        self._thread = threading.Thread(target=self._run, name="panel-sdo", daemon=True)
+        self._thread = threading.Thread(target=self.run, name="panel-sdo", daemon=True)
         self._thread.start()
 
     def join(self, timeout: float = 5.0) -> None:
@@ -48,7 +50,7 @@ class PanelSetup:
         if self._thread is not None:
             self._thread.join(timeout)
 
-    def _run(self) -> None:
+    def run(self) -> None:
         self.link.direct_ids = frozenset({self.remote.sdo.tx_cobid})  # to the SDO client
         try:
             for index, sub, data in self.writes:
@@ -81,9 +83,8 @@ class KeypadSetup(PanelSetup):
         super().__init__(remote, link, counters, controller, heartbeat_ms, consumer_ms)
         self.maps = maps
         self.report = report
-        self.configured = False
 
-    def _run(self) -> None:
+    def run(self) -> None:
         self.link.direct_ids = frozenset({self.remote.sdo.tx_cobid})
         steps: list[dict[str, object]] = []
         try:

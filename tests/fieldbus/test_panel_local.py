@@ -27,9 +27,11 @@ from drivers.panel_codec import (
     Reply,
     ReplyResult,
 )
-from drivers.panel_events import PanelAnswered
+from drivers.panel_events import PanelAnswered, PanelConfigured
+from drivers.panel_keypad import DEFAULT_EDS, KeypadConfig
 from drivers.panel_link import open_bus
 from drivers.panel_local import LocalPanel
+from sim_bus.keypad_node import KeypadNode
 from sim_bus.panel_node import PanelNode
 
 P = 0x15
@@ -43,7 +45,7 @@ class Rig:
     """A driver, the panel node it talks to, and a way to let time pass."""
 
     driver: PanelDriver
-    node: PanelNode
+    node: Any  # PanelNode, KeypadNode
     step: Callable[[], None]  # one scan (10 ms of time, real or virtual)
     events: list[PanelEvent] = field(default_factory=list)
 
@@ -144,6 +146,8 @@ def test_local_back_end_gives_the_worked_replies_and_is_deterministic() -> None:
     assert (c["duplicates"], c["unknown_task"], c["unanswered"], c["late_answers"]) == (1, 1,
                                                                                         1, 1)
     assert c["internal_errors"] == 0 and c["presses"] == 3
+    assert (c["sdo_writes"], c["sdo_failures"]) == (2, 0)  # 0x1017, 0x1016: in the step
+    assert first.node.node.sdo[0x1016][1].raw == (0x01 << 16) | 1000  # the node has them
 
 
 def test_can_back_end_over_the_hub_gives_the_same(hub: Any) -> None:
@@ -198,3 +202,44 @@ def test_local_virtual_time_may_skip() -> None:
         d.show(1, level=1, cell_state=CellState.RUNNING, job=1)  # an output first, then poll
         assert not any(isinstance(e, PanelLost) for e in d.poll())
     assert d.online
+
+
+def test_local_keypad_profile_set_up_over_sdo_and_driven_by_its_keys() -> None:
+    """The keypad profile in-process: the SDO set-up in the step (the keypad says nothing
+    until 0x1017 is written), presses as rising edges, answers on the LEDs."""
+    keys = {"done": 1, "delegate": 2, "reassign": 3, "next_task": 4, "prev_task": 5}
+    clock = [0.0]
+    d = LocalPanel((*NUMBERS, 4), lambda send: KeypadNode(P, send), node=P,
+                   clock=lambda: clock[0],
+                   keypad=KeypadConfig(eds=DEFAULT_EDS, keys=keys, debounce_s=0.05))
+    node = d.peer
+    assert isinstance(node, KeypadNode)
+
+    def step() -> None:
+        clock[0] = round(clock[0] + 0.01, 6)
+
+    rig = Rig(d, node, step)
+    assert rig.until(lambda: d.panel_state == NodeState.OPERATIONAL)
+    steps = next(e for e in rig.events if isinstance(e, PanelConfigured)).steps
+    assert [s["step"] for s in steps][-2:] == ["0x1016:1", "0x1017:0"]
+    assert all(s["ok"] for s in steps), steps
+    d.show(2, level=1, cell_state=CellState.RUNNING, job=1, robot_task=3)
+    d.set_context(2, 3, (4,))
+    assert rig.until(lambda: node.leds["green"] == 0b11111)  # all five keys may be pressed
+
+    def press(key: int) -> None:
+        node.key(key, True)
+        assert rig.until(lambda: True, seconds=0.1)
+        node.key(key, False)
+        assert rig.until(lambda: True, seconds=0.1)
+
+    press(1)
+    assert [(p.message, p.task, p.key) for p in rig.presses()] == [("done", 2, 1)]
+    d.answer(rig.presses()[0], A.NOT_ALLOWED_NOW)
+    assert rig.until(lambda: node.colour(1) == "red", seconds=0.1)  # refused: a red flash
+    assert rig.until(lambda: node.colour(1) == "green", seconds=1.0)  # then lit again
+    press(4)  # next_task: DELEGATE names task 4
+    press(2)
+    assert [(p.message, p.task) for p in rig.presses()][1:] == [("delegate", 4)]
+    assert rig.until(lambda: node.colour(2) == "blue", seconds=1.5)  # no answer in 1 s
+    assert d.counters["unanswered"] == 1 and d.counters["internal_errors"] == 0
