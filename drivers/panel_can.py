@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from drivers.panel import Item, PanelDriver
+from drivers.panel_codec import HEARTBEAT_PERIOD_S
 from drivers.panel_heartbeat import HeartbeatTimer
 from drivers.panel_keypad import KeypadConfig
 from drivers.panel_link import BusFactory, Link, PanelLink, bus_options, open_bus
@@ -29,14 +30,22 @@ WORKER_TICK_S = 0.02
 class CanPanel(PanelDriver):
     """One panel node on one python-can bus; `factory` opens (and reopens) the bus."""
 
-    def __init__(self, factory: BusFactory, task_numbers: Iterable[int],
-                 *args: Any, **kwargs: Any) -> None:
+    def __init__(self, factory: BusFactory, task_numbers: Iterable[int], node: int = 0x15,
+                 controller: int = 0x01, heartbeat_timeout_s: float = 1.0,
+                 clock: Callable[[], float] = time.monotonic, *,
+                 reopen_when_silent: bool = False, sdo_setup: bool = True,
+                 heartbeat_period_s: float = HEARTBEAT_PERIOD_S,
+                 panel_heartbeat_ms: int = round(HEARTBEAT_PERIOD_S * 1000),
+                 keypad: KeypadConfig | None = None) -> None:
         self.factory = factory
         self._inbox: queue.SimpleQueue[Item] = queue.SimpleQueue()
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
         self._start_lock = threading.Lock()
-        super().__init__(task_numbers, *args, **kwargs)
+        super().__init__(task_numbers, node, controller, heartbeat_timeout_s, clock,
+                         reopen_when_silent=reopen_when_silent, sdo_setup=sdo_setup,
+                         heartbeat_period_s=heartbeat_period_s,
+                         panel_heartbeat_ms=panel_heartbeat_ms, keypad=keypad)
         self._heartbeat_timer = HeartbeatTimer(self._can, *self._heartbeat_out,
                                                self.heartbeat_period_s)
 

@@ -33,7 +33,7 @@ from drivers.panel_events import Counters
 from drivers.panel_keypad import KeypadConfig
 from drivers.panel_link import Link, LinkNetwork
 
-Send = Callable[[int, bytes], None]  # (arbitration id, data): a frame onto the link
+PeerSend = Callable[[int, bytes], None]  # (arbitration id, data): the peer's frame out
 MAX_ROUNDS = 100  # frames bouncing back and forth in one step: a hang guard
 
 
@@ -57,7 +57,7 @@ class LocalLink:
         self.connected = True
         self.to_peer: deque[tuple[int, bytes]] = deque()
         self.to_driver: deque[tuple[int, bytes]] = deque()
-        self.at_once: Send | None = None  # the peer's receive, for the SDO set-up's requests
+        self.at_once: PeerSend | None = None  # the peer's receive, for the SDO set-up's requests
         self.now: Callable[[], float] = time.monotonic
 
     @property
@@ -100,7 +100,7 @@ def message(arbitration_id: int, data: bytes, now: float) -> can.Message:
 class LocalPanel(PanelDriver):
     """`PanelDriver` over an in-process link to the peer `peer(send)` builds."""
 
-    def __init__(self, task_numbers: Iterable[int], peer: Callable[[Send], PanelPeer],
+    def __init__(self, task_numbers: Iterable[int], peer: Callable[[PeerSend], PanelPeer],
                  node: int = 0x15, controller: int = 0x01, heartbeat_timeout_s: float = 1.0,
                  clock: Callable[[], float] = time.monotonic, *,
                  sdo_setup: bool = True, heartbeat_period_s: float = HEARTBEAT_PERIOD_S,
