@@ -20,7 +20,8 @@ import threading
 import time
 from abc import ABC, abstractmethod
 from collections import deque
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
+from pathlib import Path
 from typing import Any
 
 import canopen
@@ -358,3 +359,19 @@ class PanelDriver(PanelFrames, ABC):
         arb, data = self.codec.encode(frame)
         return self._link.send(arb, data)
 
+
+def driver_options(cell: Any) -> dict[str, Any]:
+    """The driver's keyword arguments from a cell's raw `[panel]` table (every back-end's)."""
+    panel: Mapping[str, Any] = cell.panel or {}
+    if not isinstance(panel.get("sdo_setup", True), bool):
+        raise ValueError(f"panel.sdo_setup: must be true or false, got {panel['sdo_setup']!r}")
+    kw: dict[str, Any] = {
+        "node": int(panel.get("node_id", 0x15)),
+        "controller": int(panel.get("controller_node", 0x01)),
+        "heartbeat_timeout_s": float(panel.get("heartbeat_timeout_ms", 1000)) / 1000.0,
+        "sdo_setup": panel.get("sdo_setup", True),
+    }
+    if panel.get("profile", "cellctl") == "keypad":
+        base = Path(cell.path).parent if getattr(cell, "path", None) else None
+        kw["keypad"] = KeypadConfig.from_panel(panel, base)
+    return kw

@@ -14,11 +14,10 @@ from __future__ import annotations
 import queue
 import threading
 import time
-from collections.abc import Callable, Iterable, Mapping
-from pathlib import Path
+from collections.abc import Callable, Iterable
 from typing import Any
 
-from drivers.panel import Item, PanelDriver
+from drivers.panel import Item, PanelDriver, driver_options
 from drivers.panel_codec import HEARTBEAT_PERIOD_S
 from drivers.panel_heartbeat import HeartbeatTimer
 from drivers.panel_keypad import KeypadConfig
@@ -53,21 +52,9 @@ class CanPanel(PanelDriver):
     def from_cell(cls, cell: Any, clock: Callable[[], float] = time.monotonic,
                   **overrides: Any) -> CanPanel:
         """From a cell (its raw `[panel]` table and its task numbers)."""
-        panel: Mapping[str, Any] = cell.panel or {}
-        opts = bus_options(panel)
-        if not isinstance(panel.get("sdo_setup", True), bool):
-            raise ValueError(f"panel.sdo_setup: must be true or false, got "
-                             f"{panel['sdo_setup']!r}")
-        kw: dict[str, Any] = {
-            "node": int(panel.get("node_id", 0x15)),
-            "controller": int(panel.get("controller_node", 0x01)),
-            "heartbeat_timeout_s": float(panel.get("heartbeat_timeout_ms", 1000)) / 1000.0,
-            "reopen_when_silent": opts.get("interface") == "socketcand",
-            "sdo_setup": panel.get("sdo_setup", True),
-        }
-        if panel.get("profile", "cellctl") == "keypad":
-            base = Path(cell.path).parent if getattr(cell, "path", None) else None
-            kw["keypad"] = KeypadConfig.from_panel(panel, base)
+        opts = bus_options(cell.panel or {})
+        kw = driver_options(cell)
+        kw["reopen_when_silent"] = opts.get("interface") == "socketcand"
         kw.update(overrides)
         numbers = [t.number for t in cell.tasks.values()]
         return cls(lambda: open_bus(opts), numbers, clock=clock, **kw)

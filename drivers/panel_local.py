@@ -23,11 +23,11 @@ from __future__ import annotations
 import time
 from collections import deque
 from collections.abc import Callable, Iterable
-from typing import Protocol
+from typing import Any, Protocol
 
 import can
 
-from drivers.panel import Item, PanelDriver
+from drivers.panel import Item, PanelDriver, driver_options
 from drivers.panel_codec import HEARTBEAT_PERIOD_S
 from drivers.panel_events import Counters
 from drivers.panel_keypad import KeypadConfig
@@ -117,6 +117,15 @@ class LocalPanel(PanelDriver):
         self._beat_due = 0.0
         self._beat_last: float | None = None
         self._gap_max = 0.0
+
+    @classmethod
+    def from_cell(cls, cell: Any, peer: Callable[[PeerSend], PanelPeer],  # type: ignore[override]
+                  clock: Callable[[], float] = time.monotonic, **overrides: Any) -> LocalPanel:
+        """From a cell (its raw `[panel]` table and its task numbers); the bus options are
+        not used (there is no bus)."""
+        kw = driver_options(cell)
+        kw.update(overrides)
+        return cls([t.number for t in cell.tasks.values()], peer, clock=clock, **kw)
 
     @property
     def connected(self) -> bool:

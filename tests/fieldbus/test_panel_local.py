@@ -243,3 +243,24 @@ def test_local_keypad_profile_set_up_over_sdo_and_driven_by_its_keys() -> None:
     assert [(p.message, p.task) for p in rig.presses()][1:] == [("delegate", 4)]
     assert rig.until(lambda: node.colour(2) == "blue", seconds=1.5)  # no answer in 1 s
     assert d.counters["unanswered"] == 1 and d.counters["internal_errors"] == 0
+
+
+def test_local_panel_from_the_cell_file(fast_cell: Any) -> None:
+    """What the harness writes: the driver from the cell's `[panel]`, the node behind it; an
+    operator's press (the node numbers it) is the driver's press, its answer the node's."""
+    clock = [0.0]
+    d = LocalPanel.from_cell(fast_cell, lambda send: PanelNode(PanelCodec(P), send),
+                             clock=lambda: clock[0])
+    node = d.peer
+    assert isinstance(node, PanelNode) and d.node == P and d.heartbeat_timeout_s == 0.6
+    rig = Rig(d, node, lambda: clock.__setitem__(0, round(clock[0] + 0.01, 6)))
+    assert rig.until(lambda: d.panel_state == NodeState.OPERATIONAL)
+    d.show(40, level=1, cell_state=CellState.RUNNING, job=1)
+    sent = [node.press(DONE, 0), node.press(DONE, 40)]  # implicit, then named; seq 0, 1
+    events = d.poll()  # the frames reach the driver in this scan
+    assert [(p.task, p.seq, p.implicit) for p in events if isinstance(p, ButtonPress)] == [
+        (40, 0, True), (40, 1, False)]
+    assert [(b.seq, b.key) for b in sent] == [(0, 1), (1, 1)]
+    first = next(p for p in events if isinstance(p, ButtonPress))
+    d.answer(first, A.ACCEPTED)
+    assert node.replies == [Reply(1, 0, 0, A.ACCEPTED)]  # at once: no scan in between
