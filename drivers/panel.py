@@ -125,12 +125,20 @@ class PanelDriver(PanelFrames, ABC):
                         panel_heartbeat_ms, consumer_ms, self._keypad.pdo_maps,
                         lambda steps: self._events.append(PanelConfigured(tuple(steps)))))
 
+    def __new__(cls, *args: Any, **kwargs: Any) -> PanelDriver:
+        """`PanelDriver(factory, task_numbers, …)` builds the CAN back-end, as `can.Bus(…)`
+        builds an interface's bus; a back-end class builds itself."""
+        if cls is PanelDriver:
+            from drivers.panel_can import CanPanel  # the face imports no back-end at load
+
+            return super().__new__(CanPanel)
+        return super().__new__(cls)
+
     @classmethod
     def from_cell(cls, cell: Any, clock: Callable[[], float] = time.monotonic,
                   **overrides: Any) -> PanelDriver:
-        """The driver a cell's `[panel]` names, as `can.Bus` picks an interface: today the
-        CAN back-end (a back-end class called directly builds itself)."""
-        from drivers.panel_can import CanPanel  # the face names no back-end at import time
+        """The driver a cell's `[panel]` names: today the CAN back-end."""
+        from drivers.panel_can import CanPanel
 
         return CanPanel.from_cell(cell, clock, **overrides)
 

@@ -5,8 +5,13 @@ pure core may not import the drivers), the two are pinned equal here.
 
 from __future__ import annotations
 
+import can
+import pytest
+
 from cellctl.core.cellfile_panel import KEY_ROLES
 from cellctl.core.cellfile_panel import STEP_ROLES as CORE_STEP_ROLES
+from drivers.panel import PanelDriver
+from drivers.panel_can import CanPanel
 from drivers.panel_codec import ButtonCommand
 from drivers.panel_contract import (
     COMMAND_OF,
@@ -19,6 +24,7 @@ from drivers.panel_contract import (
 )
 from drivers.panel_events import ButtonPress
 from drivers.panel_link import bus_options
+from drivers.panel_local import LocalPanel
 from sim_bus.panel_operator import panel_bus_options
 
 
@@ -55,3 +61,25 @@ def test_driver_keys_never_reach_python_can() -> None:
                 "channel": "can0", "bitrate": 125000}
     assert bus_options(panel) == can_opts  # the controller's driver
     assert panel_bus_options(panel) == can_opts  # the simulated panel's own bus
+
+
+class _Half(PanelDriver):
+    """A back-end that fills in nothing."""
+
+
+def test_the_face_called_as_before_builds_the_can_back_end() -> None:
+    """`PanelDriver(factory, numbers, …)` as callers wrote it before the face was abstract
+    (python-can's `can.Bus(…)` does the same), and the face alone is never a driver."""
+    d = PanelDriver(lambda: can.Bus(interface="virtual", channel="face-test"), [1, 2], node=0x16)
+    try:
+        assert type(d) is CanPanel and d.node == 0x16 and not d.online
+    finally:
+        d.close()
+    assert not isinstance(LocalPanel([1], lambda send: _Silent()), CanPanel)
+    with pytest.raises(TypeError, match="abstract"):  # a back-end fills in every internal
+        _Half([1])
+
+
+class _Silent:
+    def receive(self, msg: object, now: float) -> None: ...
+    def step(self, now: float) -> None: ...
