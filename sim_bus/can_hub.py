@@ -22,6 +22,7 @@ import time
 from dataclasses import dataclass, field
 
 from cellctl.logs import get_logger
+from sim_bus.asyncio_tasks import cancel, track
 
 DEFAULT_PORT = 29536
 MAX_MESSAGE = 256  # longer than any valid `< send … >`: discard
@@ -115,7 +116,7 @@ class CanHub:
             self._server.close()
         for c in list(self._clients):
             c.writer.close()
-        await _cancel(self._tasks)
+        await cancel(self._tasks)
         if self._server is not None:
             await self._server.wait_closed()
 
@@ -126,7 +127,7 @@ class CanHub:
             await self._server.serve_forever()
 
     async def _serve(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
-        _track(self._tasks)
+        track(self._tasks)
         self._seq += 1
         client = _Client(name=f"client{self._seq}", writer=writer)
         self._clients.add(client)
@@ -277,21 +278,3 @@ def _is_number(text: str) -> bool:
     except ValueError:
         return False
     return True
-
-
-def _track(tasks: set[asyncio.Task[None]]) -> None:
-    """Remember the running connection handler, so that stop() can end it cleanly."""
-    task = asyncio.current_task()
-    if task is not None:
-        tasks.add(task)  # type: ignore[arg-type]
-        task.add_done_callback(tasks.discard)  # type: ignore[arg-type]
-
-
-async def _cancel(tasks: set[asyncio.Task[None]], grace_s: float = 1.0) -> None:
-    """Let handlers whose connection was closed end by themselves; cancel what is left."""
-    current = asyncio.current_task()
-    pending = [t for t in tasks if t is not current and not t.done()]
-    if pending:
-        _, late = await asyncio.wait(pending, timeout=grace_s)
-        for t in late:
-            t.cancel()

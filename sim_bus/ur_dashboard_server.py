@@ -23,7 +23,7 @@ from collections.abc import AsyncIterator
 
 from cellctl.logs import get_logger
 from drivers import ur_registers as ur
-from sim_bus.can_hub import _cancel, _track
+from sim_bus.asyncio_tasks import cancel, track
 from sim_bus.ur_program import RobotProgram
 
 log = get_logger("cellctl.sim_bus.dashboard", agent="robot")
@@ -73,12 +73,12 @@ class DashboardServer:
             self._server.close()
             for w in list(self._writers):
                 w.close()
-            await _cancel(self._tasks)
+            await cancel(self._tasks)
             await self._server.wait_closed()
             self._server = None
 
     async def _serve(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
-        _track(self._tasks)
+        track(self._tasks)
         self._writers.add(writer)
         try:
             await self._pause(self.greeting_delay_s)

@@ -7,7 +7,7 @@ the nominal schedule S_H, S_R split into *levels*.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from enum import StrEnum
 from pathlib import Path
@@ -281,3 +281,7 @@ class Plan:
                      for n, v in d["metrics"].items()},
             solver=d["solver"], solve_time_s=d["solve_time_s"], gap=d["gap"],
             reason=d.get("reason"))
+
+
+# What plans a job from the shift's job quality so far: the MILP, a fixed plan, a scenario's.
+Planner = Callable[[Cell, str, JobQualityState], Plan]

@@ -18,9 +18,8 @@ from multiprocessing.connection import Connection
 from typing import Any, Protocol
 
 from cellctl import logs
-from cellctl.core.model import Cell, JobQualityState, Plan
+from cellctl.core.model import Cell, JobQualityState, Plan, Planner
 
-Planner = Callable[[Cell, str, JobQualityState], Plan]
 GRACE_S = 5.0  # past the deadline before a silent worker is killed
 _log = logs.get_logger("cellctl.runtime.service.planning")
 

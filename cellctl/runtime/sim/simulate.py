@@ -14,12 +14,12 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from cellctl.core.model import Cell, JobQualityState, Plan
+from cellctl.core.model import Cell, JobQualityState, Plan, Planner
 from cellctl.core.monitoring.monitor import HumanMonitor
 from cellctl.core.scenario import NOMINAL, Scenario, ScenarioEvent
 from cellctl.core.scheduler.given import given_plan
 from cellctl.runtime.scan.clock import Clock, VirtualClock
-from cellctl.runtime.scan.loop import Planner, ScanRunner, ScanStats
+from cellctl.runtime.scan.loop import ScanRunner, ScanStats
 from cellctl.runtime.service.record import Recorder
 from cellctl.runtime.sim.world import SimWorld
 from cellctl.runtime.sim.wrist import sim_monitor
