@@ -235,6 +235,23 @@ class Plan:
     gap: float | None
     reason: str | None = None
 
+    @classmethod
+    def scored(cls, job: str, status: PlanStatus, levels: tuple[Level, ...], objective: float,
+               metrics: Mapping[str, MetricValue], *, solver: str, solve_time_s: float,
+               gap: float | None) -> Plan:
+        """A plan found: its cycle time the sum of its levels' (the score's, core/score.py)."""
+        return cls(job=job, status=status, objective=objective,
+                   cycle_time=sum(lv.cycle_time for lv in levels), levels=levels,
+                   metrics=metrics, solver=solver, solve_time_s=solve_time_s, gap=gap)
+
+    @classmethod
+    def none(cls, job: str, status: PlanStatus, reason: str, *, solver: str,
+             solve_time_s: float = 0.0) -> Plan:
+        """No plan for `job` (infeasible, or an error), with the reason the cell faults with."""
+        return cls(job=job, status=status, objective=None, cycle_time=None, levels=(),
+                   metrics={}, solver=solver, solve_time_s=solve_time_s, gap=None,
+                   reason=reason)
+
     @property
     def ok(self) -> bool:
         return self.status in ("optimal", "feasible")

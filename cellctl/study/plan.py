@@ -14,8 +14,8 @@ import time
 import mip
 
 from cellctl.core.assignment.formulation import build, load_solver
+from cellctl.core.assignment.groups import level_groups
 from cellctl.core.assignment.instance import build_instance
-from cellctl.core.assignment.solve import _groups
 from cellctl.core.model import Cell, JobQualityState, Plan
 from cellctl.core.score import evaluate
 
@@ -39,12 +39,9 @@ def node_limited_plan(cell: Cell, job: str, state: JobQualityState,
             or not chosen:
         bad = "infeasible" if status in (mip.OptimizationStatus.INFEASIBLE,
                                          mip.OptimizationStatus.INT_INFEASIBLE) else "error"
-        return Plan(job=job, status=bad, objective=None, cycle_time=None, levels=(),
-                    metrics={}, solver="cbc", solve_time_s=elapsed, gap=None,
-                    reason=f"CBC ended with {status.name} within {max_nodes} nodes")
-    levels, objective, metrics = evaluate(inst, _groups(inst, chosen))
+        return Plan.none(job, bad, f"CBC ended with {status.name} within {max_nodes} nodes",
+                         solver="cbc", solve_time_s=elapsed)
+    levels, objective, metrics = evaluate(inst, level_groups(inst, chosen))
     opt = status == mip.OptimizationStatus.OPTIMAL
-    return Plan(job=job, status="optimal" if opt else "feasible", objective=objective,
-                cycle_time=sum(lv.cycle_time for lv in levels), levels=levels,
-                metrics=metrics, solver="cbc", solve_time_s=elapsed, gap=None if not opt
-                else 0.0)
+    return Plan.scored(job, "optimal" if opt else "feasible", levels, objective, metrics,
+                       solver="cbc", solve_time_s=elapsed, gap=0.0 if opt else None)

@@ -13,12 +13,13 @@ from test_properties import assert_valid
 from cellctl.bench.milp import ASSEMBLY_EDGES, assembly_instance
 from cellctl.core.assignment.exact import solve_exact
 from cellctl.core.assignment.formulation import max_levels
+from cellctl.core.assignment.groups import level_groups
 from cellctl.core.assignment.ideals import Job, Prices, backward, ideals
 from cellctl.core.assignment.instance import Instance, build_instance
 from cellctl.core.assignment.numbered import backward_numbered
 from cellctl.core.assignment.polish import polish
 from cellctl.core.assignment.segment import improve_by_segments
-from cellctl.core.assignment.solve import _groups, solve_instance, solve_job
+from cellctl.core.assignment.solve import solve_instance, solve_job
 from cellctl.core.assignment.start import start_plan
 from cellctl.core.assignment.window import WindowInstance
 from cellctl.core.cellfile import parse_cell
@@ -126,7 +127,7 @@ def test_the_numbered_exact_search_proves_a_job_past_62_tasks() -> None:
 def test_segments_keep_a_big_plan_valid_and_never_worse() -> None:
     cell = random_cell(100, 1)
     inst = build_instance(cell, next(iter(cell.jobs)))
-    groups = _groups(inst, start_plan(inst, max_levels(inst)))
+    groups = level_groups(inst, start_plan(inst, max_levels(inst)))
     before = evaluate(inst, groups)[1]
 
     def seg(win, g, deadline):

@@ -17,12 +17,11 @@ import zlib
 import mip
 
 from cellctl.core.assignment.formulation import Formulation, objective_expr
+from cellctl.core.assignment.groups import Chosen
 from cellctl.core.assignment.instance import Instance
 from cellctl.core.model import Agent
 
 OBJECTIVE_TOL = 1e-6  # relative: plans this close to the optimum count as optimal
-
-Chosen = set[tuple[Agent, str, int]]
 
 
 def tie_weight(agent: Agent, task: str, level: int) -> float:

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from operator import add, gt, le
 
 from cellctl.core.assignment.dual import Dual, tune
+from cellctl.core.assignment.groups import Groups
 from cellctl.core.assignment.ideals import (
     NUMBERED_MAX_TASKS,
     Choices,
@@ -47,8 +48,6 @@ BIG_JOB_LAST_STEP = 2e-3  # above them: passes up to 0.2 % over the bound only
 FIRST_STEP = 1e-3  # the first pass looks 0.1 % above f0(empty), each next one twice as far
 _TOL = 1e-6  # relative: plans this close to the best count as optimal (canonical.py's too)
 _EPS = 1e-9
-
-Groups = list[tuple[tuple[str, ...], tuple[str, ...]]]
 
 
 @dataclass(frozen=True)

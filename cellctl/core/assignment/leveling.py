@@ -20,6 +20,7 @@ import time
 
 import numpy as np
 
+from cellctl.core.assignment.groups import Groups
 from cellctl.core.assignment.ideals import (
     Job,
     Prices,
@@ -30,8 +31,6 @@ from cellctl.core.assignment.ideals import (
     shortest,
     subsets,
 )
-
-Groups = list[tuple[tuple[str, ...], tuple[str, ...]]]
 
 LEVEL_TIE = 1e-9  # per level: among plans as good as each other, the one with fewest levels
 

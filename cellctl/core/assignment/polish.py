@@ -20,6 +20,7 @@ import numpy as np
 
 from cellctl.core.assignment.exact import solve_exact
 from cellctl.core.assignment.formulation import max_levels
+from cellctl.core.assignment.groups import Chosen, Groups
 from cellctl.core.assignment.ideals import Job
 from cellctl.core.assignment.instance import Instance
 from cellctl.core.assignment.leveling import band_ideals, level_masks, loaded, replan
@@ -29,9 +30,6 @@ from cellctl.core.assignment.start import order_identical
 from cellctl.core.assignment.window import improve_by_windows
 from cellctl.core.model import Agent
 from cellctl.core.score import evaluate, within_bounds
-
-Groups = list[tuple[tuple[str, ...], tuple[str, ...]]]
-Chosen = set[tuple[Agent, str, int]]
 
 BAND_WIDTHS = (10, 8, 6)  # the band's width, the widest whose level choices fit ...
 BAND_MAX_CHOICES = 1_000_000  # ... in this many (measured ~0.05 s a pass at 300 000, 40 tasks)

@@ -16,6 +16,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
+from cellctl.core.assignment.groups import Groups
 from cellctl.core.assignment.instance import Instance
 from cellctl.core.assignment.window import window_instance
 
@@ -24,7 +25,6 @@ SEGMENT_S = 0.4  # one segment's polish, at most
 SEGMENT_MIN_TASKS = 62  # jobs up to here are polished whole
 _REL = 1e-9
 
-Groups = list[tuple[tuple[str, ...], tuple[str, ...]]]
 Polisher = Callable[[Instance, Groups, float], Groups]
 Scorer = Callable[[Instance, Groups], float | None]
 

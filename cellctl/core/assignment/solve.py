@@ -28,6 +28,7 @@ import time
 
 import mip
 
+from cellctl.core.assignment.bounds import relative_gap, simple_bound
 from cellctl.core.assignment.canonical import fewest_levels, min_levels, objective_cap
 from cellctl.core.assignment.exact import ExactResult, solve_exact
 from cellctl.core.assignment.formulation import (
@@ -40,6 +41,7 @@ from cellctl.core.assignment.formulation import (
     max_levels,
     model_terms,
 )
+from cellctl.core.assignment.groups import Chosen, level_groups
 from cellctl.core.assignment.instance import Instance, build_instance
 from cellctl.core.assignment.loads import load_bound
 from cellctl.core.assignment.polish import as_start
@@ -47,7 +49,6 @@ from cellctl.core.assignment.polish import polish as polished_groups
 from cellctl.core.assignment.reason import infeasibility_reason, necessary_conditions
 from cellctl.core.assignment.start import start_plan
 from cellctl.core.model import (
-    Agent,
     Cell,
     JobQualityState,
     Level,
@@ -56,7 +57,7 @@ from cellctl.core.model import (
 )
 from cellctl.core.score import evaluate, within_bounds
 
-__all__ = ["SolverUnavailable", "solve_job", "solve_instance", "evaluate"]
+__all__ = ["SolverUnavailable", "solve_job", "solve_instance", "evaluate", "simple_bound"]
 
 _EPS = 1e-6
 _MIN_SOLVE_S = 0.01  # less than this for CBC and it rarely gets past its preprocessing
@@ -143,7 +144,7 @@ def solve_instance(inst: Instance, *, solver: str = "cbc", time_limit_s: float =
         ideals = None if ex is None else ex.ideals
         if polish and start is not None and ideals is not None:
             polished = as_start(inst, polished_groups(
-                inst, _groups(inst, start),
+                inst, level_groups(inst, start),
                 time.perf_counter() + POLISH_SHARE * (deadline - time.perf_counter()),
                 ideals, ex.job, windows=windows))
             if polished is not None:
@@ -159,11 +160,10 @@ def solve_instance(inst: Instance, *, solver: str = "cbc", time_limit_s: float =
         f = build(inst, formulation, solver, deadline=deadline - reserve - _MIN_SOLVE_S)
     except BuildTimeout:
         if start is None:  # the plain model (the bench's baseline) has no plan of its own
-            return Plan(job=inst.job, status="error", objective=None, cycle_time=None,
-                        levels=(), metrics={}, solver=solver,
-                        solve_time_s=time.perf_counter() - t0, gap=None,
-                        reason=f"no plan found within the time limit of {time_limit_s:g} s "
-                               "(the model could not be built in time)")
+            return Plan.none(inst.job, "error",
+                             f"no plan found within the time limit of {time_limit_s:g} s "
+                             "(the model could not be built in time)",
+                             solver=solver, solve_time_s=time.perf_counter() - t0)
         return _without_milp(inst, start, solver, t0, deadline, lower, ex, polish=False,
                              loads=loads)
     if start is not None:
@@ -188,9 +188,8 @@ def solve_instance(inst: Instance, *, solver: str = "cbc", time_limit_s: float =
     if start is None and status in (mip.OptimizationStatus.INFEASIBLE,
                                     mip.OptimizationStatus.INT_INFEASIBLE):
         # (with a start the job passed necessary_conditions: it has a plan, the start)
-        return Plan(job=inst.job, status="infeasible", objective=None, cycle_time=None,
-                    levels=(), metrics={}, solver=solver, solve_time_s=elapsed, gap=None,
-                    reason=infeasibility_reason(inst))
+        return Plan.none(inst.job, "infeasible", infeasibility_reason(inst), solver=solver,
+                         solve_time_s=elapsed)
     opt = status == mip.OptimizationStatus.OPTIMAL
     candidates = []
     if opt or status == mip.OptimizationStatus.FEASIBLE:
@@ -202,19 +201,18 @@ def solve_instance(inst: Instance, *, solver: str = "cbc", time_limit_s: float =
         reason = ("no plan found within the time limit of "
                   f"{time_limit_s:g} s" if status == mip.OptimizationStatus.NO_SOLUTION_FOUND
                   else f"solver ended with status {status.name}")
-        return Plan(job=inst.job, status="error", objective=None, cycle_time=None, levels=(),
-                    metrics={}, solver=solver, solve_time_s=elapsed, gap=None, reason=reason)
+        return Plan.none(inst.job, "error", reason, solver=solver, solve_time_s=elapsed)
 
-    plans = [(evaluate(inst, _groups(inst, chosen)), chosen) for chosen in candidates]
+    plans = [(evaluate(inst, level_groups(inst, chosen)), chosen) for chosen in candidates]
     plans = [p for p in plans if within_bounds(p[0][2])]
     if not plans:
-        return Plan(job=inst.job, status="error", objective=None, cycle_time=None, levels=(),
-                    metrics={}, solver=solver, solve_time_s=elapsed, gap=None,
-                    reason=f"solver ended with status {status.name} and no valid plan")
+        return Plan.none(inst.job, "error",
+                         f"solver ended with status {status.name} and no valid plan",
+                         solver=solver, solve_time_s=elapsed)
     (plan_levels, objective, metrics), chosen = min(plans, key=lambda e: e[0][1])
     if after and not opt:
         better = evaluate(inst, polished_groups(
-            inst, _groups(inst, chosen), deadline - _READBACK_S - reserve,
+            inst, level_groups(inst, chosen), deadline - _READBACK_S - reserve,
             None if ex is None else ex.ideals, None if ex is None else ex.job,
             replanning=polish, windows=windows))
         if within_bounds(better[2]) and better[1] < objective:
@@ -236,24 +234,22 @@ def solve_instance(inst: Instance, *, solver: str = "cbc", time_limit_s: float =
         bound = f.model.objective_bound  # CBC says 1.8e308 when it has proven nothing yet
         if bound is None or not math.isfinite(bound) or bound > objective + _EPS:
             bound = 0.0
-        gap = _gap(objective, max(bound, simple_bound(inst), lower))
-    return Plan(job=inst.job, status="optimal" if opt else "feasible", objective=objective,
-                cycle_time=sum(lv.cycle_time for lv in plan_levels), levels=plan_levels,
-                metrics=metrics, solver=solver, solve_time_s=elapsed, gap=gap)
+        gap = relative_gap(objective, max(bound, simple_bound(inst), lower))
+    return Plan.scored(inst.job, "optimal" if opt else "feasible", plan_levels, objective,
+                       metrics, solver=solver, solve_time_s=elapsed, gap=gap)
 
 
 def _infeasible(inst: Instance, solver: str, t0: float, reason: str) -> Plan:
-    return Plan(job=inst.job, status="infeasible", objective=None, cycle_time=None, levels=(),
-                metrics={}, solver=solver, solve_time_s=time.perf_counter() - t0, gap=None,
-                reason=reason)
+    return Plan.none(inst.job, "infeasible", reason, solver=solver,
+                     solve_time_s=time.perf_counter() - t0)
 
 
-def _without_milp(inst: Instance, start: set[tuple[Agent, str, int]], solver: str, t0: float,
+def _without_milp(inst: Instance, start: Chosen, solver: str, t0: float,
                   deadline: float, lower: float, ex: ExactResult | None, *, polish: bool,
                   replanning: bool = True, windows: bool = True, loads: bool = True) -> Plan:
     """The plan when the model cannot be built in time: `start` polished until the deadline
     (less loads.py's share, for the gap's bound), its gap against the best bound known."""
-    groups = _groups(inst, start)
+    groups = level_groups(inst, start)
     left = deadline - time.perf_counter()
     reserve = LOADS_SHARE * left if loads else 0.0
     if polish:  # its steps stop at their deadline, some a numpy pass after it: a margin
@@ -264,37 +260,33 @@ def _without_milp(inst: Instance, start: set[tuple[Agent, str, int]], solver: st
                                  replanning=replanning, windows=windows)
     plan_levels, objective, metrics = evaluate(inst, groups)
     if not within_bounds(metrics):  # never: the polish keeps plans valid; the start then
-        plan_levels, objective, metrics = evaluate(inst, _groups(inst, start))
+        plan_levels, objective, metrics = evaluate(inst, level_groups(inst, start))
     if loads:
         lower = max(lower, load_bound(inst, objective, deadline - _READBACK_S))
-    gap = _gap(objective, max(simple_bound(inst), lower))
-    return Plan(job=inst.job, status="feasible", objective=objective,
-                cycle_time=sum(lv.cycle_time for lv in plan_levels), levels=plan_levels,
-                metrics=metrics, solver=solver, solve_time_s=time.perf_counter() - t0, gap=gap)
+    gap = relative_gap(objective, max(simple_bound(inst), lower))
+    return Plan.scored(inst.job, "feasible", plan_levels, objective, metrics, solver=solver,
+                       solve_time_s=time.perf_counter() - t0, gap=gap)
 
 
-def _objective_of(inst: Instance, chosen: set[tuple[Agent, str, int]] | None) -> float | None:
+def _objective_of(inst: Instance, chosen: Chosen | None) -> float | None:
     """A valid plan's objective, or None (no plan, or one that breaks a metric's bound)."""
     if chosen is None:
         return None
-    _, objective, metrics = evaluate(inst, _groups(inst, chosen))
+    _, objective, metrics = evaluate(inst, level_groups(inst, chosen))
     return objective if within_bounds(metrics) else None
 
 
 def _exact_plan(inst: Instance, ex: ExactResult, solver: str, t0: float) -> Plan:
     """The exact search's proven answer as a Plan (optimal, or infeasible with the reason)."""
     if ex.groups is None:
-        return Plan(job=inst.job, status="infeasible", objective=None, cycle_time=None,
-                    levels=(), metrics={}, solver=solver,
-                    solve_time_s=time.perf_counter() - t0, gap=None,
-                    reason=infeasibility_reason(inst))
+        return Plan.none(inst.job, "infeasible", infeasibility_reason(inst), solver=solver,
+                         solve_time_s=time.perf_counter() - t0)
     plan_levels, objective, metrics = evaluate(inst, ex.groups)
-    return Plan(job=inst.job, status="optimal", objective=objective,
-                cycle_time=sum(lv.cycle_time for lv in plan_levels), levels=plan_levels,
-                metrics=metrics, solver=solver, solve_time_s=time.perf_counter() - t0, gap=0.0)
+    return Plan.scored(inst.job, "optimal", plan_levels, objective, metrics, solver=solver,
+                       solve_time_s=time.perf_counter() - t0, gap=0.0)
 
 
-def _canonical(inst: Instance, f: Formulation, chosen: set[tuple[Agent, str, int]],
+def _canonical(inst: Instance, f: Formulation, chosen: Chosen,
                objective: float, seconds: float
                ) -> tuple[tuple[Level, ...], float, dict[str, MetricValue]] | None:
     """The optimal plan with the fewest levels and the fixed tie-break (canonical.py)."""
@@ -303,7 +295,7 @@ def _canonical(inst: Instance, f: Formulation, chosen: set[tuple[Agent, str, int
     res = fewest_levels(inst, f, chosen, objective, seconds - _READBACK_S)
     if res is None:
         return None
-    ev = evaluate(inst, _groups(inst, res[0]))
+    ev = evaluate(inst, level_groups(inst, res[0]))
     if not within_bounds(ev[2]) or ev[1] > objective_cap(objective):
         return None
     return ev
@@ -315,65 +307,12 @@ def build_estimate_s(inst: Instance) -> float:
     return _BUILD_S_PER_VAR * sum(len(inst.agents(i)) * len(rng[i]) for i in inst.tasks)
 
 
-def _start_only(inst: Instance, start: set[tuple[Agent, str, int]], solver: str,
+def _start_only(inst: Instance, start: Chosen, solver: str,
                 t0: float, lower: float = 0.0) -> Plan | None:
     """The starting plan as the answer when the deadline leaves no time for the MILP."""
-    plan_levels, objective, metrics = evaluate(inst, _groups(inst, start))
+    plan_levels, objective, metrics = evaluate(inst, level_groups(inst, start))
     if not within_bounds(metrics):
         return None
-    gap = _gap(objective, max(simple_bound(inst), lower))
-    return Plan(job=inst.job, status="feasible", objective=objective,
-                cycle_time=sum(lv.cycle_time for lv in plan_levels), levels=plan_levels,
-                metrics=metrics, solver=solver, solve_time_s=time.perf_counter() - t0, gap=gap)
-
-
-def _gap(objective: float, bound: float) -> float:
-    """The relative gap of a plan's objective over a lower bound on it."""
-    return max(0.0, (objective - bound) / abs(objective)) if objective else 0.0
-
-
-def simple_bound(inst: Instance) -> float:
-    """A lower bound on the objective without the solver, for a deadline met before its root.
-
-    Every task costs at least its cheaper agent's cost; c is at least the longest chain at the
-    faster agents' times, and at least half of all the work at those times. And along any chain
-    c is at least its tasks' times at the agents chosen, so each task of a chain costs at least
-    its least cost + t / T (path_bound): on deep jobs the higher one (200 tasks with about 2.5
-    predecessors a task: 156.6 against 146.5, the plan 170.4).
-    """
-    fast = {i: min(inst.time[a, i] for a in inst.agents(i)) for i in inst.tasks}
-    finish: dict[str, float] = {}
-    preds = inst.predecessors()
-    for i in inst.order():
-        finish[i] = fast[i] + max((finish[p] for p in preds[i]), default=0.0)
-    c = max(max(finish.values(), default=0.0), sum(fast.values()) / 2)
-    return max(path_bound(inst), sum(min(inst.cost[a, i] for a in inst.agents(i))
-                                     for i in inst.tasks) + c / inst.t_amax)
-
-
-def path_bound(inst: Instance) -> float:
-    """The least costs plus, along the chain where it is largest, each task's least
-    cost + t / T over its agents less its least cost (c >= the chosen times along a chain)."""
-    least = {i: min(inst.cost[a, i] for a in inst.agents(i)) for i in inst.tasks}
-    gain = {i: min(inst.cost[a, i] + inst.time[a, i] / inst.t_amax for a in inst.agents(i))
-            - least[i] for i in inst.tasks}
-    along: dict[str, float] = {}
-    preds = inst.predecessors()
-    for i in inst.order():
-        along[i] = gain[i] + max((along[p] for p in preds[i]), default=0.0)
-    return sum(least.values()) + max(along.values(), default=0.0)
-
-
-def _groups(inst: Instance, chosen: set[tuple[Agent, str, int]]
-            ) -> list[tuple[tuple[str, ...], tuple[str, ...]]]:
-    """The chosen (agent, task, level) triples as (human, robot) task tuples per level."""
-    levels_of: dict[int, list[tuple[Agent, str]]] = {}
-    for a, i, lv in chosen:
-        levels_of.setdefault(lv, []).append((a, i))
-    pos = {t: k for k, t in enumerate(inst.tasks)}
-    groups = []
-    for lv in sorted(levels_of):
-        items = sorted(levels_of[lv], key=lambda ai: pos[ai[1]])
-        groups.append((tuple(i for a, i in items if a is Agent.HUMAN),
-                       tuple(i for a, i in items if a is Agent.ROBOT)))
-    return groups
+    gap = relative_gap(objective, max(simple_bound(inst), lower))
+    return Plan.scored(inst.job, "feasible", plan_levels, objective, metrics, solver=solver,
+                       solve_time_s=time.perf_counter() - t0, gap=gap)

@@ -16,6 +16,7 @@ import time
 from dataclasses import dataclass
 
 from cellctl.core.assignment.exact import solve_exact
+from cellctl.core.assignment.groups import Groups
 from cellctl.core.assignment.instance import Instance
 from cellctl.core.model import Agent, MetricState
 from cellctl.core.score import instance_time, level_cycle_time
@@ -23,8 +24,6 @@ from cellctl.core.score import instance_time, level_cycle_time
 WINDOW_TASKS = 13  # tasks per window, at most: the exact search answers in ~10-50 ms there
 WINDOW_S = 0.25  # one window's exact search, at most
 _REL = 1e-9
-
-Groups = list[tuple[tuple[str, ...], tuple[str, ...]]]
 
 
 @dataclass(frozen=True)

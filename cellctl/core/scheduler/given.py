@@ -24,6 +24,5 @@ def given_plan(cell: Cell, job: str, human: Levels, robot: Levels,
     """The plan of a schedule written out by hand; empty levels are dropped."""
     groups = list(zip_longest(human, robot, fillvalue=()))
     levels, objective, metrics = evaluate(build_instance(cell, job, state), groups, pause=False)
-    return Plan(job=job, status="feasible", objective=objective,
-                cycle_time=sum(lv.cycle_time for lv in levels), levels=levels, metrics=metrics,
-                solver="scenario", solve_time_s=0.0, gap=None)
+    return Plan.scored(job, "feasible", levels, objective, metrics, solver="scenario",
+                       solve_time_s=0.0, gap=None)

@@ -26,9 +26,7 @@ _log = logs.get_logger("cellctl.runtime.service.planning")
 
 def error_plan(cell: Cell, job: str, reason: str) -> Plan:
     """A job with no plan: the cell faults with `reason`."""
-    return Plan(job=job, status="error", objective=None, cycle_time=None, levels=(),
-                metrics={}, solver=cell.assignment.solver, solve_time_s=0.0, gap=None,
-                reason=reason)
+    return Plan.none(job, "error", reason, solver=cell.assignment.solver)
 
 
 def milp_or_error(cell: Cell, job: str, state: JobQualityState) -> Plan:
