@@ -7,12 +7,12 @@ returned from an invalid file.
 
 from __future__ import annotations
 
-import math
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from cellctl.core.cellfile_checker import Checker, show
 from cellctl.core.cellfile_hardware import SCREEN_KEYS, check_hardware, check_opcua
 from cellctl.core.errors import CellFileError, Problem
 from cellctl.core.graph import find_cycle
@@ -32,7 +32,6 @@ from cellctl.core.monitoring.remaining import METHODS as REMAINING_METHODS
 
 SOLVERS = ("cbc", "highs", "gurobi")
 # the ranges of DESIGN §12 (README's key table shows each)
-FLOAT_EXACT = 2**53
 SCAN_PERIOD_MS = (1.0, 1000.0)
 TASK_TIME_MAX_S = 86_400.0
 TIME_LIMIT_S = (0.01, 3600.0)
@@ -63,113 +62,11 @@ _OPCUA_KEYS = {"endpoint", "users_file", "anonymous", "pki"}
 _SCHEDULER_KEYS = {"reschedule", "lookahead", "rest"}
 
 
-class Checker:
-    def __init__(self) -> None:
-        self.problems: list[Problem] = []
-
-    def bad(self, key: str, message: str) -> None:
-        self.problems.append(Problem(key, message))
-
-    def keys(self, table: Mapping[str, Any], allowed: set[str], where: str) -> None:
-        for k in table:
-            if k not in allowed:
-                path = f"{where}.{k}" if where else k
-                self.bad(path, f"unknown key (allowed: {', '.join(sorted(allowed))})")
-
-    def table(self, value: Any, key: str) -> Mapping[str, Any]:
-        if not isinstance(value, Mapping):
-            self.bad(key, f"must be a table, got {_show(value)}")
-            return {}
-        return value
-
-    def number(
-        self, table: Mapping[str, Any], name: str, where: str, *, default: float | None = None,
-        positive: bool = False, nonnegative: bool = False, required: bool = False,
-        lo: float | None = None, hi: float | None = None,
-    ) -> float | None:
-        """A finite number (an integer only where a float holds it exactly), in range."""
-        key = f"{where}.{name}" if where else name
-        if name not in table:
-            if required:
-                self.bad(key, "missing")
-            return default
-        v = table[name]
-        if isinstance(v, bool) or not isinstance(v, int | float):
-            self.bad(key, f"must be a number, got {_show(v)}")
-            return default
-        if isinstance(v, int) and abs(v) > FLOAT_EXACT:
-            self.bad(key, f"must be a number a float holds exactly (|n| <= 2**53), got an "
-                     f"integer of {len(str(abs(v)))} digits")
-            return default
-        if not math.isfinite(v):
-            self.bad(key, f"must be a finite number, got {v}")
-            return default
-        if positive and not v > 0:
-            self.bad(key, f"must be > 0, got {v}")
-            return default
-        if nonnegative and v < 0:
-            self.bad(key, f"must be >= 0, got {v}")
-            return default
-        if (lo is not None and v < lo) or (hi is not None and v > hi):
-            self.bad(key, f"must be {_g(lo)}..{_g(hi)}, got {v}")
-            return default
-        return float(v)
-
-    def integer(self, table: Mapping[str, Any], name: str, where: str, lo: int, hi: int
-                ) -> int | None:
-        key = f"{where}.{name}" if where else name
-        if name not in table:
-            return None
-        v = table[name]
-        if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
-            self.bad(key, f"must be an integer {lo}..{hi}, got {_short(v)}")
-            return None
-        return v
-
-    def string(self, table: Mapping[str, Any], name: str, where: str, default: str | None,
-               choices: tuple[str, ...] | None = None) -> str | None:
-        key = f"{where}.{name}" if where else name
-        if name not in table:
-            return default
-        v = table[name]
-        if not isinstance(v, str):
-            self.bad(key, f"must be a string, got {_show(v)}")
-            return default
-        if choices is not None and v not in choices:
-            self.bad(key, f"must be one of {', '.join(choices)}, got {v!r}")
-            return default
-        return v
-
-    def names(self, table: Mapping[str, Any], name: str, where: str) -> list[str]:
-        key = f"{where}.{name}"
-        v = table.get(name, [])
-        if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
-            self.bad(key, f"must be a list of names, got {_show(v)}")
-            return []
-        return v
-
-
 def _declared(raw: Any, key: str) -> set[str]:
     """The string values of `key` in a raw array of tables, whatever else is wrong with it."""
     if not isinstance(raw, list):
         return set()
     return {t[key] for t in raw if isinstance(t, Mapping) and isinstance(t.get(key), str)}
-
-
-def _show(v: Any) -> str:
-    return f"{type(v).__name__} {_short(v)}"
-
-
-def _short(v: Any) -> str:
-    """A value as the error shows it: a huge integer by its length, not its 400 digits."""
-    if isinstance(v, int) and not isinstance(v, bool) and abs(v) > FLOAT_EXACT:
-        return f"an integer of {len(str(abs(v)))} digits"
-    text = repr(v)
-    return text if len(text) <= 80 else text[:77] + "..."
-
-
-def _g(v: float | None) -> str:
-    return "" if v is None else f"{v:g}"
 
 
 def load_cell(path: str | Path) -> Cell:
@@ -266,7 +163,7 @@ def _scheduler(ck: Checker, raw: Any) -> SchedulerConfig:
               or default.reschedule)
     look = t.get("lookahead", default.lookahead)
     if not isinstance(look, bool):
-        ck.bad("scheduler.lookahead", f"must be true or false, got {_show(look)}")
+        ck.bad("scheduler.lookahead", f"must be true or false, got {show(look)}")
         look = default.lookahead
     rest = ck.string(t, "rest", "scheduler", default.rest, REST_MODES) or default.rest
     return SchedulerConfig(reschedule=policy, lookahead=look, rest=rest)
@@ -319,7 +216,7 @@ def _capability(ck: Checker, t: Mapping[str, Any], side: str, where: str) -> Cap
     ck.keys(c, _ROBOT_CAP_KEYS if side == "robot" else _HUMAN_CAP_KEYS, key)
     able = c.get("able", True)
     if not isinstance(able, bool):
-        ck.bad(f"{key}.able", f"must be true or false, got {_show(able)}")
+        ck.bad(f"{key}.able", f"must be true or false, got {show(able)}")
         return Capability(able=False)
     if not able and "time" in c:
         ck.bad(f"{key}.time", "contradicts able = false (drop one of them)")
@@ -328,7 +225,7 @@ def _capability(ck: Checker, t: Mapping[str, Any], side: str, where: str) -> Cap
     if "program" in c:
         v = c["program"]
         if isinstance(v, bool) or not isinstance(v, int) or not 0 < v <= 65535:
-            ck.bad(f"{key}.program", f"must be an integer 1..65535, got {_show(v)}")
+            ck.bad(f"{key}.program", f"must be an integer 1..65535, got {show(v)}")
         else:
             program = v
     if not able:
@@ -377,7 +274,7 @@ def _tasks(ck: Checker, raw: Any, metric_names: set[str]) -> dict[str, Task]:
         if "number" in t:
             v = t["number"]
             if isinstance(v, bool) or not isinstance(v, int) or not 0 < v <= 65535:
-                ck.bad(f"{where}.number", f"must be an integer 1..65535, got {_show(v)}")
+                ck.bad(f"{where}.number", f"must be an integer 1..65535, got {show(v)}")
             else:
                 number = v
         if number in numbers:
@@ -386,7 +283,7 @@ def _tasks(ck: Checker, raw: Any, metric_names: set[str]) -> dict[str, Task]:
         numbers[number] = name
         desc = t.get("description", "")
         if not isinstance(desc, str):
-            ck.bad(f"{where}.description", f"must be a string, got {_show(desc)}")
+            ck.bad(f"{where}.description", f"must be a string, got {show(desc)}")
             desc = ""
         tasks[name] = Task(name=name, number=number, description=desc, human=human,
                            robot=robot, loads=loads, after=tuple(after))

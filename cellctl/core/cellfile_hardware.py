@@ -16,7 +16,7 @@ from urllib.parse import urlsplit
 from cellctl.core.cellfile_panel import check_profile
 
 if TYPE_CHECKING:
-    from cellctl.core.cellfile import Checker
+    from cellctl.core.cellfile_checker import Checker
 
 PORT = (1, 65535)
 HEARTBEAT_TIMEOUT_MS = (100.0, 60_000.0)

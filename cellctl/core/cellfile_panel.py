@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from cellctl.core.cellfile import Checker
+    from cellctl.core.cellfile_checker import Checker
 
 PROFILES = ("cellctl", "keypad")
 KEY_ROLES = ("done", "delegate", "reassign")  # required under profile keypad

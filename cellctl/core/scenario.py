@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-from cellctl.core.cellfile import Checker
+from cellctl.core.cellfile_checker import Checker
 from cellctl.core.errors import Problem, ScenarioError
 from cellctl.core.levels import level_number
 from cellctl.core.model import Agent, Cell
