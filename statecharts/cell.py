@@ -14,7 +14,7 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import Any, ClassVar
 
-from cellctl.core.jobquality import HumanWork, update_state
+from cellctl.core.jobquality import HumanWork
 from cellctl.core.model import Agent, Cell, JobQualityState, Plan
 from cellctl.core.rest import RestEnd, rest_end
 from cellctl.core.scheduler import execution as ex_
@@ -23,14 +23,14 @@ from cellctl.core.scheduler.execution import Context, Execution, context
 from cellctl.core.scheduler.schedule import from_plan
 from statecharts.base import Chart
 from statecharts.cell_holds import Holds
+from statecharts.cell_quality import JobQuality
+from statecharts.cell_resume import Resume
 from statecharts.cell_view import CellView
 from statecharts.commands import (
     Answered,
-    CellFault,
     Directive,
     Finish,
     Halt,
-    JobEnded,
     JobStarted,
     PlanJob,
     RescheduledAt,
@@ -39,7 +39,10 @@ from statecharts.commands import (
 )
 
 
-class CellChart(Holds, CellView, Chart):
+class CellChart(Holds, JobQuality, Resume, CellView, Chart):
+    """The shift's and the job's level loop; its holds, job-quality fold, journal resume and
+    view are mixins (statecharts/cell_*.py), each one concept."""
+
     NAME: ClassVar[str] = "cell"
     INITIAL: ClassVar[str] = "idle"
     STATES: ClassVar[list[Any]] = [
@@ -140,8 +143,7 @@ class CellChart(Holds, CellView, Chart):
         self.plan = plan
         self.t0, self.started, self.work = self.now, {}, []
         self.emit(JobStarted(plan.job, self.position + 1, plan, self.now))
-        self._record_fault(f"job {plan.job}: no plan ({plan.status}): "
-                           f"{plan.reason or 'no reason'}", None)
+        self._record_fault(self._no_plan(plan), None)
 
     def start_job(self, event: Any) -> None:
         plan: Plan = event.kwargs["plan"]
@@ -153,55 +155,26 @@ class CellChart(Holds, CellView, Chart):
         self.started, self.work = {}, []
         self.under_way = True
         self.emit(JobStarted(plan.job, self.position + 1, plan, self.now))
-        why = self._boundary_hold()
-        standing = sorted(self.holds & {"stop", "journal"})
-        held = why is not None or bool(standing)
-        if held:  # a level boundary: start nothing yet (the pause is queued: hold now)
-            self._hold(why or standing[0])
-        self._step(ScanInputs(hold=held))
+        self._step(ScanInputs(hold=self._hold_at_start()))
 
     # pauses -------------------------------------------------------------------------------
     def refuse_all(self, event: Any) -> None:
         """While the next job is planned (or no shift runs) every message is answered "not
         allowed now"."""
         inp: ScanInputs = event.kwargs["inputs"]
-        what = (f"planning job {self.job}" if self.is_job_planning() else
-                "no shift running" if self.is_idle() else f"the shift is {self.state}")
+        what = self._not_now()
         for m in inp.messages:
             if m.source is Agent.HUMAN and m.kind in ("done", "delegate", "reassign"):
                 self.emit(Answered(ex_.Answer(m, ex_.ReplyCode.NOT_ALLOWED_NOW,
                                            f"{what}: not allowed now",
                                            m.task), self.now, self.level))
 
-    def resume_job(self, event: Any) -> None:
-        """A shift resumed from the journal: the job under way goes on from the execution
-        it had (the tasks in hand are at the front of their level again), with its start,
-        the human's work so far and the job quality it was planned from."""
-        k = event.kwargs
-        self.position, self.jq, self.plan = k["position"], k["state"], k["plan"]
-        self.job = self.plan.job
-        self.ctx = context(self.cell, self.plan.job)
-        self.ex = k["execution"]
-        self.t0, self.level = k["t0"], self.ex.level
-        self.started, self.work = dict(k["started"]), list(k["work"])
-        self.under_way = True
-        self._log.info("job resumed", finished=sorted(self.ex.finished), **self.context())
-        self.emit(JobStarted(self.plan.job, self.position + 1, self.plan, self.t0))
-        self._step(ScanInputs())
-        for task, start in k["started"].items():  # a task confirmed again keeps its start
-            if task in self.started:
-                self.started[task] = start
-
     def run_scan(self, event: Any) -> None:
         inp: ScanInputs = event.kwargs["inputs"]
-        own = [m for m in inp.messages if m.kind == "cleared"]
-        msgs = tuple(m for m in inp.messages if m.kind != "cleared")
+        msgs = tuple(m for m in inp.messages if m.kind != "cleared")  # the chart's own
         self._step(replace(inp, messages=msgs, hold=self.is_job_paused(),
                            pause_at_boundary=self._boundary_hold() is not None))
-        if any(m.kind == "interrupted" for m in msgs):
-            self._hold("interrupted")
-        if own:
-            self._release("interrupted")
+        self._interrupts(inp.messages)
 
     def _step(self, inp: ScanInputs) -> None:
         assert self.ex is not None and self.ctx is not None
@@ -220,11 +193,7 @@ class CellChart(Holds, CellView, Chart):
         """A loop decision becomes a trigger (queued behind this step); the rest is relayed."""
         if isinstance(a, ex_.LevelStarted):
             self.level = a.level  # what the rest of this step's actions are about
-            why = self._boundary_hold()
-            if why is not None:
-                self._hold(why)
-            if why == "panel" and self.plant_hold is not None:
-                self._hold("opcua")
+            self._hold_at_level()
         trigger = self.LOOP.get(type(a))
         if trigger is not None:
             self.trigger(trigger, action=a)
@@ -312,35 +281,8 @@ class CellChart(Holds, CellView, Chart):
         self.emit(Directive(Halt()))
         self._log.error("fault", reason=reason, **self.context())
 
-    def _emit_fault(self, reason: str, task: str | None) -> None:
-        """CellFault with updateJQ over the human's work finished before the fault (a task
-        cut by it is not done) and the job's real c up to now: the job's and the shift's
-        quality is what really happened, not the previous job's."""
-        if not self.under_way:
-            self.emit(CellFault(reason, self.now, task))
-            return
-        _, metrics = self._fold_quality()
-        self.emit(CellFault(reason, self.now, task, self.jq, metrics))
-
     def queue_evaluate(self, event: Any) -> None:
         self.evaluate()
-
-    def update_quality(self, event: Any) -> None:
-        """updateJQ: the real human durations and the real c into the shift state."""
-        assert self.job is not None
-        c, metrics = self._fold_quality()
-        self.emit(JobEnded(self.job, self.now, c, self.jq, metrics))
-        self.next_job()
-
-    def _fold_quality(self) -> tuple[float, dict[str, float]]:
-        """updateJQ over the job so far (its human work, its real c) into the shift state;
-        the job's c and each metric's new K0."""
-        self.under_way = False
-        c = self.now - self.t0
-        self.jq = update_state(self.cell, self.jq, self.work, c)
-        metrics = {m.name: self.jq.get(m.name).k0 for m in self.cell.metrics}
-        self._log.info("job quality", c=round(c, 3), metrics=metrics, **self.context())
-        return c, metrics
 
     def end_shift(self, event: Any) -> None:
         self.emit(ShiftEnded(self.now, self.jq))

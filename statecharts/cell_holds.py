@@ -9,8 +9,10 @@ once no reason is left (the plant's only by its Release()). Jobs the plant queue
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
+from cellctl.core.scheduler.execution import Message
 from statecharts.commands import Held, Released
 
 
@@ -70,7 +72,6 @@ class Holds:
         if not self.holds:
             self.resume()
 
-
     def hold_plant(self, reason: str) -> None:
         """The plant's Hold(reason): like a lost panel, the job pauses at the next level
         boundary, and only the plant's Release() lets it go on (DESIGN §12)."""
@@ -87,6 +88,33 @@ class Holds:
         """Jobs appended to the running shift (the plant's EnqueueJobs)."""
         self.shift.extend(jobs)
         self._log.info("jobs queued", jobs=jobs, shift_length=len(self.shift), **self.context())
+
+    def _hold_at_start(self) -> bool:
+        """A job starts at a level boundary: it starts nothing yet while the panel is lost,
+        the plant holds it or a stop or the journal's hold stands (the pause is queued: hold
+        now); True when it is held."""
+        why = self._boundary_hold()
+        standing = sorted(self.holds & {"stop", "journal"})
+        held = why is not None or bool(standing)
+        if held:
+            self._hold(why or standing[0])
+        return held
+
+    def _hold_at_level(self) -> None:
+        """A level starts: the lost panel or the plant's Hold pause it (the plant's Hold
+        stands on its own too, so the panel back does not end it)."""
+        why = self._boundary_hold()
+        if why is not None:
+            self._hold(why)
+        if why == "panel" and self.plant_hold is not None:
+            self._hold("opcua")
+
+    def _interrupts(self, messages: Sequence[Message]) -> None:
+        """The human's `interrupted` holds the job; the chart's own `cleared` lets it go on."""
+        if any(m.kind == "interrupted" for m in messages):
+            self._hold("interrupted")
+        if any(m.kind == "cleared" for m in messages):
+            self._release("interrupted")
 
     def _boundary_hold(self) -> str | None:
         """What holds the job at a level boundary: the lost panel, the plant's Hold."""

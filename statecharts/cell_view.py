@@ -9,7 +9,7 @@ from __future__ import annotations
 from typing import Any
 
 from cellctl.core.levels import level_number
-from cellctl.core.model import Agent
+from cellctl.core.model import Agent, Plan
 from cellctl.core.scheduler.schedule import peek
 
 
@@ -18,6 +18,7 @@ class CellView:
 
     holds: set[str]
     panel_lost: str | None
+    plant_hold: str | None
     rest_reason: str
     fault_reason: str | None
     job: Any
@@ -31,7 +32,7 @@ class CellView:
         if self.is_job_paused():
             why = ", ".join(sorted(self.holds)) + (f" ({self.panel_lost})"
                                                    if self.panel_lost else "") + (
-                f" (plant: {self.plant_hold})" if getattr(self, "plant_hold", None) else "")
+                f" (plant: {self.plant_hold})" if self.plant_hold else "")
             return {a.value: f"paused: {why}" for a in Agent}
         if self.is_job_rest():
             return {a.value: f"rest: {self.rest_reason}" for a in Agent}
@@ -64,3 +65,13 @@ class CellView:
         if self.is_fault():
             return "fault"
         return "running" if self.is_job(allow_substates=True) else "idle"
+
+    def _not_now(self) -> str:
+        """Why no message is taken now (outside a job's level loop): the answer's text."""
+        return (f"planning job {self.job}" if self.is_job_planning() else
+                "no shift running" if self.is_idle() else f"the shift is {self.state}")
+
+    @staticmethod
+    def _no_plan(plan: Plan) -> str:
+        """The fault a job with no plan puts the cell in."""
+        return f"job {plan.job}: no plan ({plan.status}): {plan.reason or 'no reason'}"

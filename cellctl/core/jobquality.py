@@ -76,6 +76,11 @@ def update_state(cell: Cell, state: JobQualityState, work: Iterable[HumanWork], 
     return JobQualityState(metrics=out, recent=recent)
 
 
+def metric_values(cell: Cell, state: JobQualityState) -> dict[str, float]:
+    """Each metric's K0 in `state`: the job quality a job ends (or faults) with."""
+    return {m.name: state.get(m.name).k0 for m in cell.metrics}
+
+
 def over_window(metric: Metric, jobs: Sequence[Stretch]) -> tuple[MetricState, tuple[Stretch, ...]]:
     """A metric over its window from its jobs' (c, load), oldest first; and the jobs kept.
 
