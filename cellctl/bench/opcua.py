@@ -52,9 +52,9 @@ def _jitter_ms(r: ScanRunner) -> float:
 
 
 def run(quick: bool) -> dict:
-    from cellctl.commands.opcua import sim_config
     from cellctl.runtime.faces.cell_snapshot import SnapshotBoard
     from cellctl.runtime.faces.mes import PlantInbox
+    from cellctl.runtime.faces.opcua_config import sim_config
     from cellctl.runtime.faces.opcua_server import PlantServer
     from cellctl.runtime.faces.publish import SnapshotPublisher
 

@@ -78,9 +78,10 @@ def demo(speed: float | None, quick: bool, shifts: int | None, out_dir: str,
     live = _live(view) if tty else None
     board = server = None
     if opcua_port is not None:  # one server over the runs, each run's snapshot on its board
-        from cellctl.commands.opcua import sim_config, start_server
+        from cellctl.commands.opcua import start_server
         from cellctl.runtime.faces.cell_snapshot import SnapshotBoard
         from cellctl.runtime.faces.mes import PlantInbox
+        from cellctl.runtime.faces.opcua_config import sim_config
 
         board = SnapshotBoard()
         server = start_server(cell, board, PlantInbox(), sim_config(cell, opcua_port))

@@ -21,20 +21,9 @@ from cellctl.commands.common import (
     print_json,
     scenario_or_exit,
 )
-from cellctl.core.model import Cell, JobQualityState, Plan
 from cellctl.report import write_report
 from cellctl.runtime.scan.clock import AcceleratedClock, Clock, VirtualClock
-from cellctl.runtime.sim.simulate import milp_planner, simulate
-
-
-def _planner(cell: Cell, job: str, state: JobQualityState) -> Plan:
-    """The MILP, with a solver error turned into a plan with status "error" and a reason."""
-    try:
-        return milp_planner(cell, job, state)
-    except Exception as e:  # noqa: BLE001 — any solver failure is a job with no plan
-        return Plan(job=job, status="error", objective=None, cycle_time=None, levels=(),
-                    metrics={}, solver=cell.assignment.solver, solve_time_s=0.0, gap=None,
-                    reason=f"planner failed: {e}")
+from cellctl.runtime.sim.simulate import milp_or_no_plan, simulate
 
 
 @click.command()
@@ -87,9 +76,16 @@ def sim(cell: str, scenario_path: str | None, no_reschedule: bool, virtual_time:
             screen.start()
         except ScreenConfigError as e:
             fail_input(str(e))
-    face = _Face(c, opcua_port) if opcua_port is not None else None
+    face = None
+    if opcua_port is not None:
+        from cellctl.runtime.faces.opcua_config import OpcuaConfigError, PlantFace
+
+        try:
+            face = PlantFace(c, opcua_port)
+        except OpcuaConfigError as e:
+            fail_input(str(e))
     try:
-        run = simulate(c, scenario, planner=_planner, reschedule=not no_reschedule,
+        run = simulate(c, scenario, planner=milp_or_no_plan, reschedule=not no_reschedule,
                        clock=clock, screen=screen, attach=face.attach if face else None)
     finally:
         if screen is not None:
@@ -104,28 +100,6 @@ def sim(cell: str, scenario_path: str | None, no_reschedule: bool, virtual_time:
     else:
         _summary(result)
     sys.exit(0 if run.ok else 1)
-
-
-class _Face:
-    """`sim --opcua`: the snapshot board and the server over the simulated shift."""
-
-    def __init__(self, cell: Cell, port: int) -> None:
-        from cellctl.commands.opcua import sim_config, start_server
-        from cellctl.runtime.faces.cell_snapshot import SnapshotBoard
-        from cellctl.runtime.faces.mes import PlantInbox
-
-        self.board, self.inbox = SnapshotBoard(), PlantInbox()
-        self.server = start_server(cell, self.board, self.inbox, sim_config(cell, port))
-
-    def attach(self, runner: Any) -> None:
-        from cellctl.runtime.faces.mes import PlantDesk
-        from cellctl.runtime.faces.publish import SnapshotPublisher
-
-        runner.inbox, runner.desk = self.inbox, PlantDesk(runner)
-        SnapshotPublisher(runner, self.board)
-
-    def close(self) -> None:
-        self.server.stop()
 
 
 def _summary(result: dict[str, Any]) -> None:

@@ -316,3 +316,18 @@ def _busy(timeline: list[dict[str, Any]], agent: Agent, makespan: float) -> floa
     return sum(max(0.0, min(e["end"], makespan) - e["start"]) for e in timeline
                if e["agent"] == agent.value and e["end"] is not None
                and e["outcome"] != "pause")
+
+
+def recorded_shift(cell: Cell, cell_name: str, records: list[dict[str, Any]],
+                   shift: int | None) -> dict[str, Any]:
+    """The shift a journal recorded (`cellctl report`), in the `sim --json` shape, with what
+    the journal says of itself: its cell, its records, the shift's number, complete, stops."""
+    rec = Recorder(cell)
+    for r in records:
+        rec.apply(r)
+    result = rec.result(rec.last_t)
+    result["journal"] = {"cell": cell_name, "records": len(records),
+                         "shift": records[0].get("_shift") if records else shift,
+                         "complete": rec.ended, "stops": sum(r["kind"] == "stopped"
+                                                             for r in records)}
+    return result

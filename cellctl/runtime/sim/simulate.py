@@ -32,6 +32,15 @@ def milp_planner(cell: Cell, job: str, state: JobQualityState) -> Plan:
     return solve_job(cell, job, state)
 
 
+def milp_or_no_plan(cell: Cell, job: str, state: JobQualityState) -> Plan:
+    """The MILP, with a solver error turned into a plan with status "error" and a reason
+    (`cellctl sim`: the job faults with it, the shift is still reported)."""
+    try:
+        return milp_planner(cell, job, state)
+    except Exception as e:  # noqa: BLE001 — any solver failure is a job with no plan
+        return Plan.none(job, "error", f"planner failed: {e}", solver=cell.assignment.solver)
+
+
 def fixed_planner(plans: dict[str, Plan], then: Planner | None = None) -> Planner:
     """Plans given by hand per job (the first occurrence); other jobs go to `then`."""
     used: set[str] = set()
