@@ -27,6 +27,7 @@ from cellctl.core.scenario import load_scenario
 from cellctl.examples import EXAMPLES  # noqa: E402 - package data, also in a wheel
 from cellctl.report.html import fmt
 from cellctl.report.write import draw_run
+from cellctl.study.demo import DEMO_POLICIES, paired_study
 
 RUNS = (  # name, scenario file, reschedule
     ("t5_slow", "t5_slow.toml", True),
@@ -35,9 +36,6 @@ RUNS = (  # name, scenario file, reschedule
 )
 QUICK_RUNS = RUNS[:1]
 QUICK_SPEED = 30.0
-STUDY_POLICIES = ("off", "paper", "fill+lookahead")
-STUDY_FAMILY = "slow"
-STUDY_SCAN_MS = 50.0
 
 
 @click.command()
@@ -69,7 +67,12 @@ def demo(speed: float | None, quick: bool, shifts: int | None, out_dir: str,
     speed = speed or (QUICK_SPEED if quick else 10.0)
     shifts = shifts or (10 if quick else 40)
     out = Path(out_dir)
-    cell_path = _oedtw_cell(paper, out / "cell")
+    from cellctl.runtime.sim.oedtw_cell import oedtw_cell
+
+    try:
+        cell_path = oedtw_cell(paper, out / "cell")
+    except ValueError as e:
+        fail_input(str(e))
     cell = cell_or_exit(str(cell_path))
     summary: dict[str, Any] = {"speed": speed, "quick": quick, "report": str(out), "runs": []}
     results: list[tuple[str, dict[str, Any]]] = []
@@ -103,10 +106,10 @@ def demo(speed: float | None, quick: bool, shifts: int | None, out_dir: str,
             draw_run(out / name, cell, result)
             results.append((name, result))
             summary["runs"].append(_row(name, reschedule, result, time.monotonic() - t0))
-        view.start_run("paired study", f"{shifts} shifts x {len(STUDY_POLICIES)} policies in "
+        view.start_run("paired study", f"{shifts} shifts x {len(DEMO_POLICIES)} policies in "
                        "virtual time, humans slower than nominal")
         t0 = time.monotonic()
-        summary["study"] = _study(cell_or_exit(str(paper)), shifts, out)
+        summary["study"] = paired_study(cell_or_exit(str(paper)), shifts, out)
         summary["study"]["wall_s"] = round(time.monotonic() - t0, 1)
     finally:
         if live is not None:
@@ -130,50 +133,6 @@ def _live(view: LiveView) -> Any:
     live = Live(get_renderable=view.render, refresh_per_second=8, transient=True)
     live.start()
     return live
-
-
-def _study(cell: Any, shifts: int, out: Path) -> dict[str, Any]:
-    """Paired virtual-time shifts of the paper's cell, humans slower than nominal."""
-    from cellctl.report.study_charts import draw_group
-    from cellctl.study.runner import default_jobs, run_units, units
-    from cellctl.study.summary import aggregate
-
-    todo = units(["cell"], shifts, 0, [STUDY_FAMILY], list(STUDY_POLICIES), STUDY_SCAN_MS)
-    records = sorted(run_units(cell, todo, min(default_jobs(), 2)), key=lambda r: r["index"])
-    with (out / "study_shifts.jsonl").open("w", encoding="utf-8") as f:
-        for r in records:
-            f.write(json.dumps(r) + "\n")
-    draw_group(f"paper cell, humans slower ({STUDY_FAMILY})", records, STUDY_POLICIES,
-               out / "reschedule.png")
-    return {"family": STUDY_FAMILY, "shifts": shifts, "policies": list(STUDY_POLICIES),
-            "scan_period_ms": STUDY_SCAN_MS, "groups": aggregate(records, STUDY_POLICIES)}
-
-
-def _oedtw_cell(paper: Path, where: Path) -> Path:
-    """The paper's cell with monitorH on the operator's wrists: OE-DTW over the UDP wrist
-    stream the simulated operator sends, against templates written next to the cell file."""
-    import socket
-
-    from cellctl.monitoring.references import write_references
-    from sim_bus.human_motion import cell_references
-
-    text = paper.read_text(encoding="utf-8")
-    head, sep, _ = text.partition("[monitoring]")
-    if not sep:
-        fail_input(f"{paper}: no [monitoring] section to replace")
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    where.mkdir(parents=True, exist_ok=True)
-    cell_path = where / paper.name
-    rest = text[len(head) + len(sep):]
-    after = rest[rest.find("\n["):] if "\n[" in rest else "\n"
-    cell_path.write_text(head + '[monitoring]\nmethod = "oedtw"\nremaining = "rate"\n'
-                         f'stream = "udp://127.0.0.1:{port}"\nreferences = "references"\n'
-                         + after, encoding="utf-8")
-    cell = cell_or_exit(str(cell_path))
-    write_references(where / "references", cell_references(cell))
-    return cell_path
 
 
 def _row(name: str, reschedule: bool, result: dict[str, Any], wall: float) -> dict[str, Any]:

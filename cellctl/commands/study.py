@@ -26,14 +26,13 @@ from cellctl.study.fits import Fit, fit_durations, fits_json, journal_samples
 from cellctl.study.runner import (
     DEFAULT_POLICIES,
     KINDS,
+    STUDY_SCAN_MS,
     check_families,
     default_jobs,
     parse_policy,
     units,
 )
 from cellctl.study.summary import aggregate, table, verdict
-
-STUDY_SCAN_MS = 50.0
 
 
 def _interrupt(signum: int, frame: object) -> None:

@@ -35,6 +35,7 @@ BASELINE = "off"
 DEFAULT_POLICIES = ("off", "paper", "scaled", "ahead", "fill", "off+lookahead",
                     "ahead+lookahead", "fill+lookahead")
 KINDS = ("cell", "random")
+STUDY_SCAN_MS = 50.0  # the study's scan period (ms), the same for every policy
 MAX_TIME_FACTOR = 20.0  # a shift running past this many times its plans' c has stalled
 
 
