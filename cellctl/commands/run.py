@@ -17,7 +17,6 @@ the shift it stays up reporting the shift complete until stopped, or exits
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
 import click
 
@@ -80,8 +79,7 @@ def report(journal: str, as_json: bool, out_dir: str | None, cell_path: str | No
     """The shift recorded in JOURNAL (or an archive of it), in the `sim --json` shape
     (read-only)."""
     json_errors(as_json)
-    from cellctl.commands.sim import _summary
-    from cellctl.report import write_report
+    from cellctl.commands.sim import show_shift
     from cellctl.runtime.service.journal import JournalError, read_journal
     from cellctl.runtime.service.record import recorded_shift
 
@@ -94,13 +92,7 @@ def report(journal: str, as_json: bool, out_dir: str | None, cell_path: str | No
     if path is None:
         fail_input(f"{journal}: the journal does not name its cell file; give --cell")
     c = cell_or_exit(path)
-    result = recorded_shift(c, meta.cell_name, records, shift)
-    if out_dir:
-        write_report(Path(out_dir), c, result)
-    if as_json:
-        print_json(result)
-    else:
-        _summary(result)
+    show_shift(c, recorded_shift(c, meta.cell_name, records, shift), out_dir, as_json)
 
 
 COMMANDS = [run, report]

@@ -21,6 +21,7 @@ from cellctl.commands.common import (
     print_json,
     scenario_or_exit,
 )
+from cellctl.core.model import Cell
 from cellctl.report import write_report
 from cellctl.runtime.scan.clock import AcceleratedClock, Clock, VirtualClock
 from cellctl.runtime.sim.simulate import milp_or_no_plan, simulate
@@ -92,14 +93,19 @@ def sim(cell: str, scenario_path: str | None, no_reschedule: bool, virtual_time:
             screen.close()
         if face is not None:
             face.close()
-    result = run.result
+    show_shift(c, run.result, report_dir, as_json)
+    sys.exit(0 if run.ok else 1)
+
+
+def show_shift(cell: Cell, result: dict[str, Any], report_dir: str | None,
+               as_json: bool) -> None:
+    """A shift (sim's or a journal's): its report written, then its JSON or its summary."""
     if report_dir:
-        write_report(Path(report_dir), c, result)
+        write_report(Path(report_dir), cell, result)
     if as_json:
         print_json(result)
     else:
         _summary(result)
-    sys.exit(0 if run.ok else 1)
 
 
 def _summary(result: dict[str, Any]) -> None:

@@ -223,11 +223,7 @@ def _capability(ck: Checker, t: Mapping[str, Any], side: str, where: str) -> Cap
     cost = ck.number(c, "cost", key, default=0.0, nonnegative=True) or 0.0
     program = None
     if "program" in c:
-        v = c["program"]
-        if isinstance(v, bool) or not isinstance(v, int) or not 0 < v <= 65535:
-            ck.bad(f"{key}.program", f"must be an integer 1..65535, got {show(v)}")
-        else:
-            program = v
+        program = ck.program_number(c, "program", key)
     if not able:
         return Capability(able=False, cost=cost, program=program)
     time = ck.number(c, "time", key, required=True, positive=True)
@@ -272,11 +268,7 @@ def _tasks(ck: Checker, raw: Any, metric_names: set[str]) -> dict[str, Task]:
         after = ck.names(t, "after", where)
         number = pos
         if "number" in t:
-            v = t["number"]
-            if isinstance(v, bool) or not isinstance(v, int) or not 0 < v <= 65535:
-                ck.bad(f"{where}.number", f"must be an integer 1..65535, got {show(v)}")
-            else:
-                number = v
+            number = ck.program_number(t, "number", where) or pos
         if number in numbers:
             ck.bad(f"{where}.number", f"task number {number} is also used by "
                    f"tasks.{numbers[number]}")

@@ -81,6 +81,14 @@ class Checker:
             return None
         return v
 
+    def program_number(self, table: Mapping[str, Any], name: str, where: str) -> int | None:
+        """A number on the wire (a robot program, a task's panel number): 1..65535."""
+        v = table[name]
+        if isinstance(v, bool) or not isinstance(v, int) or not 0 < v <= 65535:
+            self.bad(f"{where}.{name}", f"must be an integer 1..65535, got {show(v)}")
+            return None
+        return v
+
     def string(self, table: Mapping[str, Any], name: str, where: str, default: str | None,
                choices: tuple[str, ...] | None = None) -> str | None:
         key = f"{where}.{name}" if where else name

@@ -101,13 +101,18 @@ def _journal(ck: Checker, t: Mapping[str, Any]) -> None:
 
 
 def _stream(ck: Checker, url: str) -> None:
+    _url(ck, "monitoring.stream", url, "udp")
+
+
+def _url(ck: Checker, key: str, url: str, scheme: str) -> None:
+    """`scheme://HOST:PORT`, the port 1..65535."""
     parts = urlsplit(url)
     try:
         port = parts.port
     except ValueError:
         port = None
-    if parts.scheme != "udp" or not parts.hostname or port is None or port < 1:
-        ck.bad("monitoring.stream", f"must be udp://HOST:PORT, got {url!r}")
+    if parts.scheme != scheme or not parts.hostname or port is None or port < 1:
+        ck.bad(key, f"must be {scheme}://HOST:PORT, got {url!r}")
 
 
 def check_opcua(ck: Checker, t: Mapping[str, Any]) -> None:
@@ -120,10 +125,4 @@ def check_opcua(ck: Checker, t: Mapping[str, Any]) -> None:
     if not isinstance(url, str):
         ck.bad("opcua.endpoint", f"must be a string, got {url!r}")
         return
-    parts = urlsplit(url)
-    try:
-        port = parts.port
-    except ValueError:
-        port = None
-    if parts.scheme != "opc.tcp" or not parts.hostname or port is None or port < 1:
-        ck.bad("opcua.endpoint", f"must be opc.tcp://HOST:PORT, got {url!r}")
+    _url(ck, "opcua.endpoint", url, "opc.tcp")

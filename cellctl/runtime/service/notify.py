@@ -103,10 +103,7 @@ class Notifier:
 
     def ready(self, status: str | None = None) -> bool:
         """READY=1: the buses are up and the journal is open (start-up is complete)."""
-        lines = ["READY=1"]
-        if status is not None and self._remember(status):
-            lines.append(f"STATUS={self._status}")
-        return self.notify(*lines)
+        return self._state("READY=1", status)
 
     def status(self, text: str) -> bool:
         """STATUS=text, shown by `systemctl status`; sent only when the text changes."""
@@ -116,7 +113,11 @@ class Notifier:
 
     def stopping(self, status: str | None = None) -> bool:
         """STOPPING=1: SIGTERM taken, the robot is being brought to its safe state."""
-        lines = ["STOPPING=1"]
+        return self._state("STOPPING=1", status)
+
+    def _state(self, line: str, status: str | None) -> bool:
+        """A state line, with STATUS= when `status` is new (one datagram: systemd sees both)."""
+        lines = [line]
         if status is not None and self._remember(status):
             lines.append(f"STATUS={self._status}")
         return self.notify(*lines)
