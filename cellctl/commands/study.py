@@ -8,7 +8,6 @@ shift's real durations allow. Exit 0 with a study, 2 on bad input.
 
 from __future__ import annotations
 
-import json
 import signal
 import sys
 import time
@@ -18,11 +17,11 @@ import click
 
 from cellctl.commands.common import cell_or_exit, fail_input, json_errors, print_json
 from cellctl.core.model import Cell
-from cellctl.report.study_charts import draw_fits, draw_study
 from cellctl.runtime.service.journal import JournalError
 from cellctl.study.executor import ExecutorError, check_executor, run_units_on
 from cellctl.study.families import FAMILIES
 from cellctl.study.fits import Fit, fit_durations, fits_json, journal_samples
+from cellctl.study.result import study_result, write_study
 from cellctl.study.runner import (
     DEFAULT_POLICIES,
     KINDS,
@@ -32,7 +31,7 @@ from cellctl.study.runner import (
     parse_policy,
     units,
 )
-from cellctl.study.summary import aggregate, table, verdict
+from cellctl.study.summary import table
 
 
 def _interrupt(signum: int, frame: object) -> None:
@@ -126,31 +125,18 @@ def study(cell: str, shifts: int, family: str, policies: str, cells: str, jobs: 
                 records.append(rec)
         except (OSError, ExecutorError) as e:  # no cluster there, Dask missing
             fail_input(str(e))
-    summary = aggregate(records, pols)
-    verdicts = [verdict(summary, p) for p in pols if p != "off"]
-    result = {"cell": c.name, "seed": seed, "shifts": shifts, "families": fams,
-              "cells": kinds, "policies": pols,
-              "scan_period_ms": period if period is not None else c.scan_period_ms,
-              "groups": summary, "target": verdicts,
-              **({"durations": {"journals": list(journals),
-                                "fits": fits_json(fitted, samples), "notes": notes}}
-                 if journals else {}),
-              "elapsed_s": round(time.perf_counter() - t0, 2)}
+    durations = ({"journals": list(journals), "fits": fits_json(fitted, samples),
+                  "notes": notes} if journals else None)
+    result = study_result(c, records, seed=seed, shifts=shifts, families=fams, cells=kinds,
+                          policies=pols, period=period, durations=durations,
+                          t0=t0)
     if out_dir:
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "study.json").write_text(json.dumps(result, indent=2), encoding="utf-8")
-        with (out / "shifts.jsonl").open("w", encoding="utf-8") as f:
-            for r in sorted(records, key=lambda r: (r["kind"], r["family"], r["index"])):
-                f.write(json.dumps(r) + "\n")
-        draw_study(records, pols, out, {m.name: m.bound for m in c.metrics})
-        if journals and fitted:
-            draw_fits(fits_json(fitted, samples), out / "study_fits.png")
+        write_study(Path(out_dir), c, result, records)
     if as_json:
         print_json(result)
     else:
-        click.echo(table(summary))
-        for v in verdicts:
+        click.echo(table(result["groups"]))
+        for v in result["target"]:
             click.echo(f"{v['policy']}: " + ("meets the §9 target on every group" if
                                              v["meets_target"] else
                                              f"misses the §9 target on {', '.join(v['misses'])}"))
