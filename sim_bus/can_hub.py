@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import asyncio
 import re
+import socket
 import time
 from dataclasses import dataclass, field
 
@@ -278,3 +279,13 @@ def _is_number(text: str) -> bool:
     except ValueError:
         return False
     return True
+
+
+def hub_command(port: int, line: str, timeout_s: float = 2.0) -> str:
+    """Send one of the hub's fault commands (`< busoff S >`, `< errorpassive >`) to the hub on
+    127.0.0.1:`port`; its reply (`< ok >` when taken). OSError: no hub there."""
+    with socket.create_connection(("127.0.0.1", port), timeout=timeout_s) as s:
+        s.settimeout(timeout_s)
+        s.recv(64)  # < hi >
+        s.sendall(line.encode("ascii"))
+        return s.recv(64).decode("ascii", "replace")

@@ -156,14 +156,10 @@ def sim_bus(port: int, bus_off: float | None, error_passive: bool) -> None:
 
 
 def _hub_command(port: int, line: str) -> None:
-    import socket
+    from sim_bus.can_hub import hub_command
 
     try:
-        with socket.create_connection(("127.0.0.1", port), timeout=2.0) as s:
-            s.settimeout(2.0)
-            s.recv(64)  # < hi >
-            s.sendall(line.encode("ascii"))
-            reply = s.recv(64).decode("ascii", "replace")
+        reply = hub_command(port, line)
     except OSError as e:
         fail_input(f"no hub on 127.0.0.1:{port}: {e}")
     if "ok" not in reply:
