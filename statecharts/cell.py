@@ -11,6 +11,7 @@ infeasible plan puts the cell in fault, with the reason.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 from typing import Any, ClassVar
 
@@ -198,12 +199,7 @@ class CellChart(Holds, JobQuality, Resume, CellView, Chart):
         if trigger is not None:
             self.trigger(trigger, action=a)
         else:
-            getattr(self, self.RELAY[type(a)])(a)
-
-    RELAY: ClassVar[dict[type, str]] = {
-        ex_.Answer: "_answer", ex_.Assign: "_assign", ex_.Withdraw: "_withdraw",
-        ex_.AbortRobot: "_direct", ex_.HomeRobot: "_direct",
-        ex_.Rescheduled: "_rescheduled", ex_.WentAhead: "_went_ahead"}
+            self.RELAY[type(a)](self, a)
 
     def _answer(self, a: ex_.Answer) -> None:
         self.emit(Answered(a, self.now, self.level))
@@ -232,6 +228,12 @@ class CellChart(Holds, JobQuality, Resume, CellView, Chart):
 
     def _went_ahead(self, a: ex_.WentAhead) -> None:
         self._log.info("went ahead", moved=list(a.tasks), by=a.why, **self.context())
+
+    # the scheduler's other actions, each relayed by its own callback (by type, not by name)
+    RELAY: ClassVar[dict[type, Callable[[CellChart, Any], None]]] = {
+        ex_.Answer: _answer, ex_.Assign: _assign, ex_.Withdraw: _withdraw,
+        ex_.AbortRobot: _direct, ex_.HomeRobot: _direct,
+        ex_.Rescheduled: _rescheduled, ex_.WentAhead: _went_ahead}
 
     # the level loop's callbacks -------------------------------------------------------------
     def log_level(self, event: Any) -> None:
