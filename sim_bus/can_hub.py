@@ -18,10 +18,12 @@ from __future__ import annotations
 
 import asyncio
 import re
+import socket
 import time
 from dataclasses import dataclass, field
 
 from cellctl.logs import get_logger
+from sim_bus.asyncio_tasks import cancel, track
 
 DEFAULT_PORT = 29536
 MAX_MESSAGE = 256  # longer than any valid `< send … >`: discard
@@ -115,7 +117,7 @@ class CanHub:
             self._server.close()
         for c in list(self._clients):
             c.writer.close()
-        await _cancel(self._tasks)
+        await cancel(self._tasks)
         if self._server is not None:
             await self._server.wait_closed()
 
@@ -126,7 +128,7 @@ class CanHub:
             await self._server.serve_forever()
 
     async def _serve(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
-        _track(self._tasks)
+        track(self._tasks)
         self._seq += 1
         client = _Client(name=f"client{self._seq}", writer=writer)
         self._clients.add(client)
@@ -279,19 +281,11 @@ def _is_number(text: str) -> bool:
     return True
 
 
-def _track(tasks: set[asyncio.Task[None]]) -> None:
-    """Remember the running connection handler, so that stop() can end it cleanly."""
-    task = asyncio.current_task()
-    if task is not None:
-        tasks.add(task)  # type: ignore[arg-type]
-        task.add_done_callback(tasks.discard)  # type: ignore[arg-type]
-
-
-async def _cancel(tasks: set[asyncio.Task[None]], grace_s: float = 1.0) -> None:
-    """Let handlers whose connection was closed end by themselves; cancel what is left."""
-    current = asyncio.current_task()
-    pending = [t for t in tasks if t is not current and not t.done()]
-    if pending:
-        _, late = await asyncio.wait(pending, timeout=grace_s)
-        for t in late:
-            t.cancel()
+def hub_command(port: int, line: str, timeout_s: float = 2.0) -> str:
+    """Send one of the hub's fault commands (`< busoff S >`, `< errorpassive >`) to the hub on
+    127.0.0.1:`port`; its reply (`< ok >` when taken). OSError: no hub there."""
+    with socket.create_connection(("127.0.0.1", port), timeout=timeout_s) as s:
+        s.settimeout(timeout_s)
+        s.recv(64)  # < hi >
+        s.sendall(line.encode("ascii"))
+        return s.recv(64).decode("ascii", "replace")

@@ -14,12 +14,12 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from cellctl.core.model import Cell, JobQualityState, Plan
+from cellctl.core.model import Cell, JobQualityState, Plan, Planner
 from cellctl.core.monitoring.monitor import HumanMonitor
 from cellctl.core.scenario import NOMINAL, Scenario, ScenarioEvent
 from cellctl.core.scheduler.given import given_plan
 from cellctl.runtime.scan.clock import Clock, VirtualClock
-from cellctl.runtime.scan.loop import Planner, ScanRunner, ScanStats
+from cellctl.runtime.scan.loop import ScanRunner, ScanStats
 from cellctl.runtime.service.record import Recorder
 from cellctl.runtime.sim.world import SimWorld
 from cellctl.runtime.sim.wrist import sim_monitor
@@ -30,6 +30,15 @@ def milp_planner(cell: Cell, job: str, state: JobQualityState) -> Plan:
     from cellctl.core.assignment.solve import solve_job
 
     return solve_job(cell, job, state)
+
+
+def milp_or_no_plan(cell: Cell, job: str, state: JobQualityState) -> Plan:
+    """The MILP, with a solver error turned into a plan with status "error" and a reason
+    (`cellctl sim`: the job faults with it, the shift is still reported)."""
+    try:
+        return milp_planner(cell, job, state)
+    except Exception as e:  # noqa: BLE001 — any solver failure is a job with no plan
+        return Plan.none(job, "error", f"planner failed: {e}", solver=cell.assignment.solver)
 
 
 def fixed_planner(plans: dict[str, Plan], then: Planner | None = None) -> Planner:
