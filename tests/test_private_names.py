@@ -16,10 +16,7 @@ FACED = ("drivers", "cellctl.runtime")
 
 KNOWN = {
     "cellctl/bench/bus.py": {"cellctl.runtime.sim.buscell._Proc"},
-    "cellctl/commands/run.py": {"cellctl.commands.sim._summary"},
-    "cellctl/study/plan.py": {"cellctl.core.assignment.solve._groups"},
     "sim_bus/keypad_node.py": {"sim_bus.panel_node._NodeNetwork"},
-    "sim_bus/ur_dashboard_server.py": {"sim_bus.can_hub._cancel", "sim_bus.can_hub._track"},
     "tests/service/test_run_faults.py": {"cellctl.runtime.sim.buscell._Proc"},
 }
 
