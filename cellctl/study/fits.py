@@ -16,8 +16,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from cellctl.core.digest import cell_digest
 from cellctl.core.model import AGENTS, Cell
-from cellctl.runtime.service.journal import cell_digest, journal_shifts, read_journal
+from cellctl.runtime.service.journal import journal_shifts, read_journal
 from cellctl.runtime.service.record import Recorder
 
 MIN_SAMPLES = 5

@@ -35,9 +35,9 @@ def _beside(cell: Cell, raw: str) -> Path:
 
 def server_config(cell: Cell, journal_path: Path | None) -> Any:
     """The server's configuration from `[opcua]`; bad input raises OpcuaConfigError."""
+    from cellctl.core.digest import cell_digest
     from cellctl.runtime.faces.opcua_server import ServerConfig
     from cellctl.runtime.faces.opcua_users import CellUsers, UsersFileError, load_users
-    from cellctl.runtime.service.journal import cell_digest
 
     t = cell.opcua or {}
     where = f"{cell.path or '<cell>'}: opcua"
@@ -75,9 +75,9 @@ def server_config(cell: Cell, journal_path: Path | None) -> Any:
 
 def sim_config(cell: Cell, port: int) -> Any:
     """`--opcua PORT` of sim and demo: 127.0.0.1, an anonymous observer, no users."""
+    from cellctl.core.digest import cell_digest
     from cellctl.runtime.faces.opcua_server import ServerConfig
     from cellctl.runtime.faces.opcua_users import CellUsers
-    from cellctl.runtime.service.journal import cell_digest
 
     t = cell.opcua or {}
     pki = _beside(cell, str(t["pki"])) if "pki" in t else _state_dir() / "pki"

@@ -15,15 +15,15 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
-import hashlib
 import json
 import os
 import sqlite3
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from cellctl.core.digest import cell_digest
 from cellctl.core.model import Cell
 from cellctl.runtime.service.downtime import boot_time
 from cellctl.runtime.service.journal_store import (
@@ -41,19 +41,6 @@ Record = dict[str, Any]
 
 class JournalError(Exception):
     """The journal cannot be used; the message says why (exit 2, nothing written)."""
-
-
-def cell_digest(cell: Cell) -> str:
-    """What a plan depends on, hashed: a journal continues only the cell it was written for."""
-    body = {
-        "name": cell.name,
-        "tasks": {n: asdict(t) for n, t in cell.tasks.items()},
-        "jobs": {n: list(j.tasks) for n, j in cell.jobs.items()},
-        "shift": list(cell.shift),
-        "metrics": [asdict(m) for m in cell.metrics],
-    }
-    text = json.dumps(body, sort_keys=True, default=str)
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 @dataclass(frozen=True)
