@@ -22,6 +22,7 @@ from typing import Any
 from cellctl import logs
 from drivers.robot import RobotDriver
 from drivers.robot_events import RobotState
+from drivers.robot_prompt import write_now
 
 POLL_PERIOD_S = 0.02  # the script polls every 20 ms: nothing new comes faster
 RESTART_FIRST_S = 0.1
@@ -168,18 +169,23 @@ class RobotPoller:
             _log.warning("robot start-up check timed out", reason=str(e))
         self._publish()
         self.started.set()
+        tick = time.monotonic()  # the reads' fixed tick; a submitted command is written at once
         while not self._stop.is_set():
+            self._wake.clear()  # before the ops are taken: a submit from now on wakes us again
             self._apply()
             try:
-                await self.driver.scan()
+                if time.monotonic() >= tick:
+                    tick = max(tick + self.period_s, time.monotonic())
+                    await self.driver.scan()
+                else:
+                    await write_now(self.driver)
             except Exception as e:  # noqa: BLE001 - a driver bug never ends this thread
                 self.faults_caught += 1
                 _log.exception("robot driver scan failed", reason=f"{type(e).__name__}: {e}")
                 await asyncio.sleep(self.period_s)
             self._publish()
-            self._wake.clear()
             with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(self._wake.wait(), self.period_s)
+                await asyncio.wait_for(self._wake.wait(), max(0.0, tick - time.monotonic()))
 
     def next_seq(self) -> int:
         """The driver's next CMD_SEQ (`RobotDriver.next_seq`), for the scan to journal."""
