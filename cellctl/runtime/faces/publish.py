@@ -4,11 +4,20 @@
 tasks done, messages accepted and refused, faults) and queues the events the plant must hear
 of, and a hook after the scan's commit builds the snapshot from the charts and swaps it into
 the board. It runs on the scan thread and only reads: no lock, no I/O, no wait.
+
+Behind a journal (`defer`), what a scan publishes — its snapshot and its events — is handed to
+the scan's output release and reaches the board only once that scan's records are committed
+(DESIGN §8: nothing goes out before it is journaled): a plant never sees a job done, a fault
+or a counter that a crash could take back. Without a journal (sim, demo) it is published at
+once. While the journal cannot be written nothing of the held scans is shown: the board gets
+the last committed snapshot marked OutOfService with the journal's reason (and a fault event
+once) — like the panel's cell state, a view that carries no decision.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
 
@@ -16,6 +25,7 @@ from cellctl import logs
 from cellctl.core.levels import level_number
 from cellctl.core.model import Agent
 from cellctl.runtime.faces.cell_snapshot import (
+    OUT_OF_SERVICE,
     AgentView,
     CellSnapshot,
     Counters,
@@ -41,14 +51,35 @@ _log = logs.get_logger("cellctl.runtime.faces.publish")
 class SnapshotPublisher:
     """Publishes the runner's cell into `board` after every scan."""
 
-    def __init__(self, runner: Any, board: SnapshotBoard, robot_reason: Any = None) -> None:
+    def __init__(self, runner: Any, board: SnapshotBoard, robot_reason: Any = None,
+                 journal_reason: Callable[[], str | None] | None = None) -> None:
         self.runner, self.board = runner, board
         self.robot_reason = robot_reason  # () -> str | None: why the robot is not ready
         self.counters = Counters()
         self.seq = 0
         self._last: CellSnapshot | None = None
+        # behind a journal (`journal_reason`: why it cannot be written now), each scan's
+        # publication waits for `take()`'s release
+        self.defer = journal_reason is not None
+        self._events: list[tuple[str, str, int]] = []  # this scan's, published with it
+        self._ready: list[Callable[[], None]] = []  # deferred publications, in scan order
+        self.journal_reason = journal_reason or (lambda: None)
+        self._outage: str | None = None
         runner.trail.observers.append(self._observe)
         runner.before_output.append(self._publish)
+
+    def take(self) -> Callable[[], None]:
+        """The publications deferred so far, as one call for the scan's output release
+        (run on the journal's writer thread once the scan's records are committed)."""
+        ready, self._ready = self._ready, []
+
+        def publish() -> None:
+            for pub in ready:
+                pub()
+        return publish
+
+    def _event(self, kind: str, message: str, severity: int = 200) -> None:
+        self._events.append((kind, message, severity))
 
     def _count(self, **inc: int) -> None:
         c = self.counters
@@ -70,17 +101,17 @@ class SnapshotPublisher:
                            else "messages_refused": 1})
         elif isinstance(cmd, JobEnded):
             self._count(jobs_done=1)
-            self.board.event("job_done", f"job {cmd.job} done (c = {cmd.makespan:.1f} s)")
+            self._event("job_done", f"job {cmd.job} done (c = {cmd.makespan:.1f} s)")
         elif isinstance(cmd, CellFault):
             self._count(faults=1)
-            self.board.event("fault", f"fault: {cmd.reason}", severity=800)
+            self._event("fault", f"fault: {cmd.reason}", severity=800)
         elif isinstance(cmd, ShiftEnded):
-            self.board.event("shift_done", f"shift done ({len(chart.shift)} jobs)")
+            self._event("shift_done", f"shift done ({len(chart.shift)} jobs)")
         elif isinstance(cmd, Held):
-            self.board.event("hold", f"held ({cmd.why})" + (f": {cmd.reason}"
+            self._event("hold", f"held ({cmd.why})" + (f": {cmd.reason}"
                                                             if cmd.reason else ""), 500)
         elif isinstance(cmd, Released):
-            self.board.event("release", f"released ({cmd.why})")
+            self._event("release", f"released ({cmd.why})")
         elif isinstance(cmd, PlantCall):
             self._count(**{"messages_accepted" if cmd.accepted else "messages_refused": 1})
 
@@ -93,7 +124,24 @@ class SnapshotPublisher:
                        task=None, agent=None)
             return
         self._last = snap
-        self.board.publish(snap)
+        events, self._events = self._events, []
+        board = self.board
+
+        def publish() -> None:
+            for kind, message, severity in events:
+                board.event(kind, message, severity)
+            board.publish(snap)
+        if not self.defer:
+            publish()
+            return
+        self._ready.append(publish)
+        why = self.journal_reason()
+        if why and why != self._outage:
+            board.event("fault", f"fault: {why}", severity=800)
+        self._outage = why
+        if why:  # the last committed view, marked: the plant learns why nothing moves
+            board.publish(replace(board.latest, state=OUT_OF_SERVICE, display="fault",
+                                  reason=why))
 
     def snapshot(self, now: float) -> CellSnapshot:
         r = self.runner

@@ -140,8 +140,8 @@ class Controller:
         self.runner.inbox = self.inbox
         self.runner.desk = PlantDesk(self.runner, self.start_shift)
         self.board = board if board is not None else SnapshotBoard()
-        self.publisher = SnapshotPublisher(self.runner, self.board,
-                                           lambda: self.world.robot_reason)
+        self.publisher = SnapshotPublisher(  # each scan's view shown once it is committed
+            self.runner, self.board, lambda: self.world.robot_reason, lambda: self.journal_fault)
 
     # start-up ---------------------------------------------------------------------------
     def start_io(self) -> None:
@@ -347,9 +347,11 @@ class Controller:
             recs.append({"kind": "snapshots", "t": now,
                          "scans": [snapshot_json(s) for s in self.runner.snapshots]})
 
+        published = self.publisher.take()  # this scan's snapshot, shown once committed
         def release() -> None:  # committed: the outputs go out, the plant hears its answers
             self.world.release(actions)
             answer()
+            published()
         if self.writer is not None:
             self.writer.submit(recs, release)
         else:
