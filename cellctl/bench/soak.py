@@ -6,7 +6,9 @@ simulated cell with a virtual clock; every scan's records go through the journal
 thread into a real SQLite file (`synchronous=FULL`) as in `cellctl run`. Measured: peak RSS and
 its growth from hour 1 to hour 8 of the shift, journal bytes per job, the time a restart takes
 to resume from that journal (open with its integrity check, read, fold, find the resume
-point), and — from a short live run over the buses (bench part `bus`'s session), as DESIGN §12
+point: `resume_journal_s`), the time a real `cellctl run` restarted on that journal over the
+simulated buses takes from process start to its first scan (`resume_s`, bench/resume.py),
+and — from a short live run over the buses (bench part `bus`'s session), as DESIGN §12
 asks — the scan's p99 jitter with a slow disk (a test-only delay before each commit) beside
 the same run without it (p99 over every scan of each session).
 """
@@ -20,6 +22,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from cellctl.bench.resume import full_resume
 from cellctl.core.cellfile import parse_cell
 from cellctl.core.scenario import parse_scenario
 from cellctl.examples import PAPER_CELL
@@ -42,17 +45,30 @@ def _rss_mb() -> float:
         return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
 
 
-def _soak_cell(jobs: int) -> tuple[Any, Any]:
+def _soak_text(jobs: int) -> str:
+    """The soak's cell file: the paper's tasks and metrics, `jobs` jobs (J1 and J2 in turn),
+    no wires (`cellctl run` gets them appended: its journal is this cell's all the same)."""
+    import json
     import tomllib
 
     text = PAPER_CELL.read_text(encoding="utf-8")
     data = tomllib.loads(text)
-    base = {k: v for k, v in data.items() if k not in ("jobs", "shift", "robot", "panel",
-                                                       "journal", "monitoring")}
+    head = text.split("\n[jobs.")[0]
     names = [f"J{k + 1}" for k in range(jobs)]
-    base["jobs"] = {n: data["jobs"]["J1" if k % 2 == 0 else "J2"] for k, n in enumerate(names)}
-    base["shift"] = {"jobs": names}
-    cell = parse_cell(base, "<soak>")
+    out = [head]
+    for k, n in enumerate(names):
+        tasks = data["jobs"]["J1" if k % 2 == 0 else "J2"]["tasks"]
+        out.append(f"[jobs.{n}]\ntasks = {json.dumps(tasks)}\n")
+    out.append(f"[shift]\njobs = {json.dumps(names)}\n")
+    return "\n".join(out)
+
+
+def _soak_cell(jobs: int) -> tuple[Any, Any, str]:
+    import tomllib
+
+    text = _soak_text(jobs)
+    cell = parse_cell(tomllib.loads(text), "<soak>")
+    names = list(cell.shift)
     events = []
     for k in range(0, jobs, EVERY):
         j1 = names[k]  # a J1: it has T4 for the robot and T8, T5 for the human
@@ -65,13 +81,13 @@ def _soak_cell(jobs: int) -> tuple[Any, Any]:
         if k + 1 < jobs:
             events.append({"job": names[k + 1], "when": {"at": 5.0}, "source": "robot",
                            "message": "emergency_stop", "clears": 4.0})
-    return cell, parse_scenario({"seed": 7, "events": events}, cell)
+    return cell, parse_scenario({"seed": 7, "events": events}, cell), text
 
 
 def run(quick: bool) -> dict[str, Any]:
     hours = 1.0 if quick else 8.0
     jobs = 45 if quick else 360  # about 80 s a job: the shift outlasts the hours
-    cell, scenario = _soak_cell(jobs)
+    cell, scenario, text = _soak_cell(jobs)
     with tempfile.TemporaryDirectory(prefix="cellctl-bench-soak-") as tmp:
         path = Path(tmp) / "journal.sqlite"
         journal = Journal.open(path, _with_journal(cell, path))
@@ -108,14 +124,15 @@ def run(quick: bool) -> dict[str, Any]:
         writer.close(30.0)
         journal.close()
         size = sum(p.stat().st_size for p in Path(tmp).glob("journal.sqlite*"))
-        resume_s = _resume_s(path, cell)
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        journal_s = _resume_s(path, cell)
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        restart = full_resume(text, path, Path(tmp))
     first, last = rss.get(1, 0.0), rss.get(max(rss) if rss else 1, 0.0)
     jitter = _slow_disk(quick)
     return {"hours": round(runner.now / HOUR, 2), "jobs": done["jobs"],
             "rss_peak_mb": round(peak, 1), "rss_growth_mb": round(last - first, 2),
             "journal_bytes_per_job": round(size / max(1, done["jobs"])),
-            "resume_s": round(resume_s, 3), **jitter}
+            "resume_journal_s": round(journal_s, 3), **restart, **jitter}
 
 
 def _clock() -> Any:

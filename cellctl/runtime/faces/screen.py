@@ -20,9 +20,10 @@ import threading
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from aiohttp import WSMsgType, web
+if TYPE_CHECKING:  # aiohttp is imported when the screen is served: a start without it is faster
+    from aiohttp import web
 
 from cellctl.logs import get_logger
 from cellctl.runtime.faces.screen_state import ScreenState
@@ -153,6 +154,8 @@ class ScreenServer:
                 log.exception("operator screen stopped", reason=str(e))
 
     async def _main(self) -> None:
+        from aiohttp import web
+
         self._loop = asyncio.get_running_loop()
         self._stop = asyncio.Event()
         app = web.Application()
@@ -194,15 +197,18 @@ class ScreenServer:
 
     # handlers ------------------------------------------------------------------------------
     async def _page(self, request: web.Request) -> web.Response:
+        from aiohttp import web
         html = resources.files("cellctl.runtime.faces").joinpath("screen.html").read_text("utf-8")
         return web.Response(text=html, content_type="text/html",
                             headers={"Cache-Control": "no-store"})
 
     async def _get_state(self, request: web.Request) -> web.Response:
+        from aiohttp import web
         return web.Response(text=self._state_json, content_type="application/json",
                             headers={"Cache-Control": "no-store"})
 
     async def _ws(self, request: web.Request) -> web.WebSocketResponse:
+        from aiohttp import WSMsgType, web
         ws = web.WebSocketResponse(heartbeat=10.0)
         await ws.prepare(request)
         self._clients.add(ws)
@@ -227,6 +233,7 @@ class ScreenServer:
         return None
 
     async def _press(self, request: web.Request) -> web.Response:
+        from aiohttp import web
         why = self._authorised(request)
         if why is not None:
             log.warning("screen press refused", reason=why, peer=request.remote)
