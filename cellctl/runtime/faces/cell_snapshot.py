@@ -46,6 +46,10 @@ class Counters:
     messages_accepted: int = 0
     messages_refused: int = 0
     faults: int = 0
+    # cell seconds a job ran while the agent had no task in hand (a rest or pause counts as
+    # idle, as in the report's per-job `idle`), since the start
+    human_idle_s: float = 0.0
+    robot_idle_s: float = 0.0
 
 
 @dataclass(frozen=True)

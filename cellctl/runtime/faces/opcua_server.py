@@ -37,7 +37,8 @@ POLL_S = 0.005  # how often the server looks for a newer snapshot (wall seconds)
 # discrete change (a task, a state, a counter) goes out with the next poll
 CONTINUOUS_S = 0.1
 CONTINUOUS = {("Job", "CellTime"), ("Human", "Progress"), ("Human", "Remaining"),
-              ("Robot", "Progress"), ("Robot", "Remaining")}
+              ("Robot", "Progress"), ("Robot", "Remaining"), ("Counters", "HumanIdleTime"),
+              ("Counters", "RobotIdleTime")}
 # the GIL's hand-over interval while the server shares the process with the scan thread: a
 # busy server thread keeps the scan waiting at most this long (CPython's default is 5 ms)
 SWITCH_INTERVAL_S = 0.001

@@ -46,6 +46,7 @@ NODES: list[tuple[str, str, ua.VariantType, Any]] = [
     ("Counters", "JobsDone", U32, 0), ("Counters", "TasksDone", U32, 0),
     ("Counters", "MessagesAccepted", U32, 0), ("Counters", "MessagesRefused", U32, 0),
     ("Counters", "Faults", U32, 0),
+    ("Counters", "HumanIdleTime", D, 0.0), ("Counters", "RobotIdleTime", D, 0.0),
 ]
 
 
@@ -76,6 +77,8 @@ def flat(snap: CellSnapshot) -> dict[tuple[str, str], Any]:
         ("Counters", "MessagesAccepted"): snap.counters.messages_accepted,
         ("Counters", "MessagesRefused"): snap.counters.messages_refused,
         ("Counters", "Faults"): snap.counters.faults,
+        ("Counters", "HumanIdleTime"): round(snap.counters.human_idle_s, 3),
+        ("Counters", "RobotIdleTime"): round(snap.counters.robot_idle_s, 3),
     }
     for folder, a in (("Human", snap.human), ("Robot", snap.robot)):
         out[(folder, "Task")] = a.task

@@ -39,6 +39,7 @@ from statecharts.commands import (
     CellFault,
     Held,
     JobEnded,
+    JobStarted,
     Released,
     ShiftEnded,
     TaskEnded,
@@ -65,6 +66,8 @@ class SnapshotPublisher:
         self._ready: list[Callable[[], None]] = []  # deferred publications, in scan order
         self.journal_reason = journal_reason or (lambda: None)
         self._outage: str | None = None
+        self._in_job = False  # between a JobStarted and its JobEnded (the idle counters)
+        self._was: tuple[float, bool, bool] | None = None  # last scan: time, idle H, idle R
         runner.trail.observers.append(self._observe)
         runner.before_output.append(self._publish)
 
@@ -99,7 +102,10 @@ class SnapshotPublisher:
         elif isinstance(cmd, Answered):
             self._count(**{"messages_accepted" if cmd.answer.accepted
                            else "messages_refused": 1})
+        elif isinstance(cmd, JobStarted):
+            self._in_job = True
         elif isinstance(cmd, JobEnded):
+            self._in_job = False
             self._count(jobs_done=1)
             self._event("job_done", f"job {cmd.job} done (c = {cmd.makespan:.1f} s)")
         elif isinstance(cmd, CellFault):
@@ -118,7 +124,10 @@ class SnapshotPublisher:
     def _publish(self, now: float) -> None:
         self.seq += 1
         try:
+            self._idle(now)
             snap = self.snapshot(now)
+            self._was = (now, self._in_job and not snap.human.task,
+                         self._in_job and not snap.robot.task)
         except Exception as e:  # noqa: BLE001 - the plant's face never stops the scan
             _log.error("snapshot not published", error=repr(e), job=None, level=None,
                        task=None, agent=None)
@@ -142,6 +151,19 @@ class SnapshotPublisher:
         if why:  # the last committed view, marked: the plant learns why nothing moves
             board.publish(replace(board.latest, state=OUT_OF_SERVICE, display="fault",
                                   reason=why))
+
+    def _idle(self, now: float) -> None:
+        """The idle counters: the time since the last scan, for each agent that was idle in
+        a running job then (nothing changes between two scans, so a virtual clock's jump
+        counts whole)."""
+        if self._was is None:
+            return
+        at, human, robot = self._was
+        dt = max(0.0, now - at)
+        if dt and (human or robot):
+            c = self.counters
+            self.counters = replace(c, human_idle_s=c.human_idle_s + dt * human,
+                                    robot_idle_s=c.robot_idle_s + dt * robot)
 
     def snapshot(self, now: float) -> CellSnapshot:
         r = self.runner
