@@ -244,3 +244,92 @@ def test_opcua_queued_job_survives_kill9(tmp_path: Path) -> None:
     j1 = rep["jobs"][2]
     done = Counter(e["task"] for e in j1["timeline"] if e["outcome"] == "done")
     assert set(done) == set(load_tasks(cell, "J1")) and set(done.values()) == {1}
+
+
+class _Alarms:
+    """The AlarmConditionType events of the Cell node, in arrival order."""
+
+    def __init__(self) -> None:
+        self.got: list[Any] = []
+
+    def event_notification(self, event: Any) -> None:
+        self.got.append(event)
+
+    def of(self, name: str) -> list[Any]:
+        return [e for e in self.got if getattr(e, "ConditionName", None) == name]
+
+
+def _active(e: Any) -> bool:
+    return bool(getattr(e, "ActiveState/Id", None))
+
+
+async def _watch_alarms(url: str, tmp: Path, proc: Any) -> dict[str, Any]:
+    op = await connect(url, tmp, "mes", "s3cret-op")
+    obs = await connect(url, tmp, "scada", "s3cret-obs")
+    out: dict[str, Any] = {}
+    try:
+        cell, idx = await cell_node(obs, "paper-cell")
+        alarms = _Alarms()
+        sub = await obs.create_subscription(10, alarms)
+        await sub.subscribe_events(cell, ua.ObjectIds.AlarmConditionType, queuesize=1000)
+        ack = ua.NodeId(ua.ObjectIds.AcknowledgeableConditionType_Acknowledge)
+        acked = False
+        for _ in range(2400):  # the shift runs to its end; the robot's alarm comes and goes
+            robot = alarms.of("RobotFault")
+            if not acked and robot and any(_active(e) for e in robot) \
+                    and not _active(robot[-1]):
+                last = robot[-1]
+                eid = ua.Variant(last.EventId, ua.VariantType.ByteString)
+                with pytest.raises(ua.uaerrors.BadUserAccessDenied):  # observers may not
+                    await obs.get_node(last.NodeId).call_method(ack, eid,
+                                                                ua.LocalizedText("seen"))
+                await op.get_node(last.NodeId).call_method(ack, eid, ua.LocalizedText("seen"))
+                with pytest.raises(ua.uaerrors.BadConditionBranchAlreadyAcked):
+                    await op.get_node(last.NodeId).call_method(ack, eid,
+                                                               ua.LocalizedText("again"))
+                acked = True
+            if proc.poll() is not None:
+                break
+            await asyncio.sleep(0.05)
+        out["acked"] = acked
+        out["events"] = list(alarms.got)
+    finally:
+        for c in (op, obs):
+            try:
+                await c.disconnect()
+            except Exception:  # noqa: BLE001 - the server is gone with the process
+                pass
+    return out
+
+
+def test_opcua_faults_are_alarms(tmp_path: Path) -> None:
+    """An emergency stop of the robot raises the RobotFault alarm (AlarmConditionType) with
+    its reason, active and unacknowledged; its release makes it inactive; an operator's
+    Acknowledge (not an observer's) acknowledges it and it is no longer retained."""
+    scenario = Path(__file__).resolve().parent / "robot_faults.toml"
+    src = _shift_source(tmp_path)
+    src.write_text(src.read_text().replace('jobs = ["J2"]', 'jobs = ["J1", "J2"]'))
+    with simulators(src, scenario, SPEED, tmp_path) as ports:
+        port = free_port()
+        cell, journal = _cell(tmp_path, ports, port, '["J1", "J2"]')
+        url = f"opc.tcp://127.0.0.1:{port}"
+        p = start_run(cell, SPEED, tmp_path / "run.log")
+        try:
+            got = asyncio.run(_watch_alarms(url, tmp_path, p))
+        finally:
+            rc, _ = finish(p)
+        assert rc == 0, (tmp_path / "run.log").read_text()[-3000:]
+    robot = [e for e in got["events"] if e.ConditionName == "RobotFault"]
+    summary = [(_active(e), getattr(e, "AckedState/Id", None), e.Retain, e.Message.Text)
+               for e in robot]
+    estop = [i for i, e in enumerate(robot) if _active(e) and "emergency" in e.Message.Text]
+    assert estop, summary  # raised with its reason
+    first = robot[estop[0]]
+    assert getattr(first, "AckedState/Id") is False and first.Retain is True
+    assert first.Severity == 700 and first.SourceName == "RobotFault"
+    cleared = [i for i, e in enumerate(robot) if i > estop[0] and not _active(e)]
+    assert cleared, summary  # the stop released: inactive
+    assert got["acked"], summary
+    acks = [e for e in robot if getattr(e, "AckedState/Id") is True and not _active(e)]
+    assert acks and acks[-1].Retain is False, summary  # inactive and acknowledged: gone
+    assert not _active(robot[-1]), summary  # the shift ended with the robot ready

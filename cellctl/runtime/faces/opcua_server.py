@@ -28,6 +28,7 @@ from asyncua import Server, ua
 from cellctl import logs
 from cellctl.runtime.faces.cell_snapshot import CellEvent, SnapshotBoard
 from cellctl.runtime.faces.mes import METHODS, PlantInbox, PlantRequest
+from cellctl.runtime.faces.opcua_alarms import CellAlarms
 from cellctl.runtime.faces.opcua_pki import ensure_certificate, trust_validator
 from cellctl.runtime.faces.opcua_space import CellSpace, flat
 from cellctl.runtime.faces.opcua_users import CellRoles, CellUsers, caller
@@ -98,6 +99,7 @@ class PlantServer:
                  config: ServerConfig) -> None:
         self.cell, self.board, self.inbox, self.config = cell, board, inbox, config
         self.space = CellSpace()
+        self.alarms = CellAlarms()  # the faults as alarm conditions (AlarmConditionType)
         self._thread: threading.Thread | None = None
         self._ready = threading.Event()
         self._stop: asyncio.Event | None = None
@@ -138,6 +140,7 @@ class PlantServer:
         self._loop = asyncio.get_running_loop()
         self._stop = asyncio.Event()
         server = Server(user_manager=cfg.users)
+        server.iserver.bind_condition_methods = True  # ConditionRefresh (the alarms)
         await server.init()
         server.set_endpoint(cfg.endpoint)
         server.set_server_name(f"cellctl {self.cell.name}")
@@ -157,6 +160,7 @@ class PlantServer:
             server.set_certificate_validator(validator)
         methods = {m: self._method(m) for m in METHODS}
         await self.space.build(server, self.cell, cfg.digest, cfg.version, methods)
+        await self.alarms.build(server, self.space.idx, self.space.cell_node)
         alarms = await server.get_event_generator(ua.ObjectIds.SystemEventType,
                                                   self.space.cell_node)
         notes = await server.get_event_generator(ua.ObjectIds.BaseEventType,
@@ -176,6 +180,8 @@ class PlantServer:
         while not self._stop.is_set():
             snap = self.board.latest
             if snap.seq != seq or time.monotonic() >= due:
+                if snap.seq != seq:
+                    await self.alarms.update(snap)
                 seq, due = snap.seq, float("inf")
                 stamp = datetime.fromtimestamp(snap.wall or time.time(), UTC)
                 now = time.monotonic()
