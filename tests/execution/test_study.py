@@ -14,9 +14,11 @@ from pathlib import Path
 import pytest
 
 from cellctl.core.cellfile import load_cell
+from cellctl.core.clairvoyant import clairvoyant_limit
 from cellctl.study import runner as study
-from cellctl.study.bound import longest_path
+from cellctl.study.bound import job_work, longest_path
 from cellctl.study.families import FAMILIES, shift_scenario, study_random_cell
+from cellctl.study.limit import limit_work
 from cellctl.study.summary import aggregate
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -29,6 +31,24 @@ def test_longest_path_hand_worked():
     assert longest_path(d, {"C": ("A", "B")}) == 9.0
     assert longest_path(d, {}) == 5.0
     assert longest_path({}, {}) == 0.0
+
+
+def test_the_limit_counts_the_attempts_no_policy_avoids():
+    # the robot fails T1 after 4 s and homes for 2 s; the human then does T1 (5 s); the
+    # robot's T2 (3 s) needs T1. By hand: T1@ 0-4, human T1 4-9, T2 9-12 (home 4-6 fits)
+    # = 12; counting only the done tasks it would be 5 + 3 = 8, below the run's own work
+    j = {"job": "J", "timeline": [
+        {"task": "T1", "agent": "robot", "start": 0.0, "end": 4.0, "outcome": "failed"},
+        {"task": "home", "agent": "robot", "start": 4.0, "end": 6.0, "outcome": "home"},
+        {"task": "T1", "agent": "human", "start": 6.0, "end": 11.0, "outcome": "done"},
+        {"task": "T2", "agent": "robot", "start": 11.0, "end": 14.0, "outcome": "done"}]}
+    preds = {"T1": (), "T2": ("T1",)}
+    work, after = limit_work(j, preds)
+    assert set(work) == {"T1", "T2", "T1@0", "home@1"}
+    assert after["T1"] == ("T1@0",) and after["home@1"] == ("T1@0",)
+    assert after["T2"] == ("T1",)
+    assert clairvoyant_limit(work, after) == (12.0, True)
+    assert clairvoyant_limit(job_work(j), preds)[0] == 8.0
 
 
 def test_policies_parse_and_bad_ones_are_named():
@@ -71,6 +91,8 @@ def test_no_policy_beats_the_bound_and_the_order_bound_is_tighter(records):
     assert len(records) == 2 * 2 * len(FAMILIES)
     for r in records:
         assert r["bound"] <= r["order_bound"] + 1e-6
+        # the limit schedules the bound's work (failed attempts and homing included)
+        assert r["limit"] is None or r["bound"] <= r["limit"] + 1e-6, (r["family"], r)
         for name, run in r["runs"].items():
             assert run["fault"] is None, (r["kind"], r["family"], name, run["fault"])
             assert run["makespan"] >= r["bound"] - 1e-6, (r["family"], name)
