@@ -95,6 +95,11 @@ def cached_planner(cell: Cell, job: str, state: JobQualityState) -> Plan:
     return plan
 
 
+def clear_plans() -> None:
+    """Empty this process's plan cache (the bench's rounds each plan their cells afresh)."""
+    _PLANS.clear()
+
+
 def _random_cell(index: int, seed: int) -> Cell:
     """Random cell number `index` whose job has a plan (infeasible ones are skipped)."""
     for k in range(50):

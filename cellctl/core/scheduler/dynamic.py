@@ -18,6 +18,7 @@ from cellctl.core.levels import level_number
 from cellctl.core.model import Agent, SchedulerConfig
 from cellctl.core.scheduler.ahead import fill_wait, go_ahead, next_later
 from cellctl.core.scheduler.communication import communicate
+from cellctl.core.scheduler.critical import critical_first
 from cellctl.core.scheduler.execution import (
     AbortRobot,
     Action,
@@ -142,6 +143,8 @@ def step(ex: Execution, ctx: Context, inp: ScanInputs, *, reschedule_on: bool = 
                 ex = _went(ex, go_ahead(ex, ctx, Agent.ROBOT,
                                         None if both else t_res(ex, ctx, inp)),
                            Agent.ROBOT, "ahead", actions)
+            if mode == "fill" and both and robot_ready:
+                ex = _critical(ex, ctx, inp, actions)
             if mode == "fill" and robot_ready:
                 ex = _went(ex, fill_wait(ex, ctx, _in_hand_left(ex, ctx, inp)), Agent.ROBOT,
                            "fill", actions)
@@ -160,6 +163,19 @@ def step(ex: Execution, ctx: Context, inp: ScanInputs, *, reschedule_on: bool = 
         if inp.pause_at_boundary:
             break
     return ex, actions
+
+
+def _critical(ex: Execution, ctx: Context, inp: ScanInputs, actions: list[Action]
+              ) -> Execution:
+    """The robot's critical task first (critical.py); a task from a later level went ahead."""
+    lo, hi = PACE_LIMITS
+    new = critical_first(ex, ctx, min(hi, max(lo, inp.human_pace)), _in_hand_left(ex, ctx, inp))
+    if new is ex:
+        return ex
+    before = set(ex.schedule.level(Agent.ROBOT, ex.level))
+    if set(new.schedule.level(Agent.ROBOT, ex.level)) <= before:
+        return new  # an order within the level: nothing went ahead
+    return _went(ex, new, Agent.ROBOT, "critical", actions)
 
 
 def _lookahead_risky(ex: Execution, ctx: Context, inp: ScanInputs, robot_ready: bool) -> bool:

@@ -1,0 +1,132 @@
+"""The robot's next task by the longest path (DESIGN §3.4, beyond: `fill` with the look-ahead).
+
+With both barriers gone (`reschedule = "fill"`, `lookahead = true`) the levels no longer pace
+the job; what does is the longest chain of work still to do. The human's order is fixed (only
+messages change it, §3.3), so that chain runs over the precedences *and* the human's order, at
+the human's nominal times scaled by the pace kept so far in the job (clamped as `scaled` does)
+and the robot's nominal times. When the robot is free, its next task is the one of its tasks
+still to start, in any level, that heads the longest such chain (ties: the plan's order) among
+those whose missing predecessors are only in the human's hands — a task that waits for the
+robot's own work cannot be first. It goes to the front of the robot's level; `fill` then runs
+ready tasks that fit before it if it still waits for the human. The plan's order is what a
+list scheduler at nominal times would pick only when the plan already put the critical task
+first, which it need not: the MILP balances the levels, not the chain through the barrier.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+from cellctl.core.model import Agent
+from cellctl.core.scheduler.execution import Context, Execution
+from cellctl.core.scheduler.schedule import Schedule, blocked_task
+
+_EPS = 1e-6
+
+
+def chain_tails(ex: Execution, ctx: Context, pace: float) -> dict[str, float]:
+    """Each unfinished task's longest chain to the job's end (its own time included) over
+    the precedences and the human's order, the human's task in hand first."""
+    human, robot = _orders(ex, ex.schedule)
+    dur: dict[str, float] = {t: ctx.human_time.get(t, 0.0) * pace for t in human}
+    dur.update({t: ctx.robot_time.get(t, 0.0) for t in robot})
+    succ: dict[str, list[str]] = {t: [] for t in dur}
+    for t in dur:
+        for p in ctx.preds.get(t, ()):
+            if p in succ:
+                succ[p].append(t)
+    for a, b in zip(human, human[1:], strict=False):
+        succ[a].append(b)
+    tail: dict[str, float] = {}
+
+    def up(t: str) -> float:
+        if t not in tail:
+            tail[t] = dur[t] + max((up(q) for q in succ[t]), default=0.0)
+        return tail[t]
+
+    for t in dur:
+        up(t)
+    return tail
+
+
+def _orders(ex: Execution, s: Schedule) -> tuple[list[str], list[str]]:
+    human = ([ex.human] if ex.human is not None else []) + [
+        t for li in range(ex.level, s.n_levels) for t in s.level(Agent.HUMAN, li)]
+    robot = ([ex.robot] if ex.robot is not None else []) + [
+        t for li in range(ex.level, s.n_levels) for t in s.level(Agent.ROBOT, li)]
+    return human, robot
+
+
+def estimated_end(ex: Execution, ctx: Context, s: Schedule, pace: float, human_left: float
+                  ) -> float:
+    """When the job would end with each agent in its order of `s`, no barrier, every task at
+    its start's earliest (the human's in hand by monitorH, later ones at the pace); inf when
+    the orders and the precedences wait on each other."""
+    human, robot = _orders(ex, s)
+    dur = {t: ctx.human_time.get(t, 0.0) * pace for t in human}
+    dur.update({t: ctx.robot_time.get(t, 0.0) for t in robot})
+    if ex.human is not None:
+        dur[ex.human] = human_left
+    after: dict[str, list[str]] = {t: [p for p in ctx.preds.get(t, ()) if p in dur]
+                                   for t in dur}
+    for seq in (human, robot):
+        for a, b in zip(seq, seq[1:], strict=False):
+            after[b].append(a)
+    end: dict[str, float] = {}
+    state: dict[str, int] = {}
+    for root in dur:
+        stack = [root]
+        while stack:
+            t = stack[-1]
+            if t in end:
+                stack.pop()
+                continue
+            todo = [p for p in after[t] if p not in end]
+            if not todo:
+                end[t] = dur[t] + max((end[p] for p in after[t]), default=0.0)
+                stack.pop()
+                continue
+            if state.get(t):
+                return math.inf  # a cycle: the robot would wait for work that waits for it
+            state[t] = 1
+            stack.extend(todo)
+    return max(end.values(), default=0.0)
+
+
+def critical_first(ex: Execution, ctx: Context, pace: float, human_left: float) -> Execution:
+    """Put first in the robot's current level the task of the robot's still to start (any
+    level, not waiting for the robot's own work) with which the job ends earliest at the
+    estimated times, if that is earlier than in the robot's order — so at nominal times it
+    never ends later than going ahead in the plan's order. Ties: the longer chain, then the
+    plan's order. `ex` unchanged when the robot holds a task or nothing is better."""
+    if ex.done or ex.robot is not None:
+        return ex
+    s = ex.schedule
+    waiting = {t for li in range(ex.level, s.n_levels) for t in s.level(Agent.ROBOT, li)}
+    if len(waiting) < 2:
+        return ex
+    tail = chain_tails(ex, ctx, pace)
+    keep = estimated_end(ex, ctx, s, pace, human_left)
+    in_hand = [t for t in (ex.human, ex.robot) if t is not None]
+    first = s.level(Agent.ROBOT, ex.level)[:1]
+    best: tuple[float, float, int] | None = None
+    chosen: Schedule | None = None
+    k = 0
+    for li in range(ex.level, s.n_levels):
+        for t in s.level(Agent.ROBOT, li):
+            k += 1
+            if (t,) == first or ctx.preds.get(t, frozenset()) & waiting:
+                continue  # already first, or waits for the robot's own work
+            moved = _to_front(s, ex.level, li, t)
+            end = estimated_end(ex, ctx, moved, pace, human_left)
+            key = (end, -tail[t], k)
+            if end < keep - _EPS and (best is None or key < best) and blocked_task(
+                    moved, ex.level, ctx.preds, ex.finished, in_hand) is None:
+                best, chosen = key, moved
+    return ex if chosen is None else replace(ex, schedule=chosen)
+
+
+def _to_front(s: Schedule, level: int, li: int, task: str) -> Schedule:
+    s = s.with_level(Agent.ROBOT, li, tuple(t for t in s.level(Agent.ROBOT, li) if t != task))
+    return s.with_level(Agent.ROBOT, level, (task,) + s.level(Agent.ROBOT, level))
