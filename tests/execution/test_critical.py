@@ -9,6 +9,8 @@ T4 first (the longest task) ends at 80 too, so it is not taken.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 from cellctl.core.model import Agent, SchedulerConfig
 from cellctl.core.scheduler.critical import critical_first, estimated_end
 from cellctl.core.scheduler.dynamic import ScanInputs, step
@@ -66,3 +68,22 @@ def test_the_scan_reports_the_move_and_starts_it():
     for policy in (SchedulerConfig("paper", False), SchedulerConfig("fill", False)):
         new, _ = step(EX, CTX, ScanInputs(human_estimate=("T14", 27.0)), policy=policy)
         assert new.robot == "T12"
+
+
+def test_a_decision_is_taken_again_only_when_the_state_changes():
+    from cellctl.core.scheduler import dynamic
+
+    # T11 without predecessors: no order is better; the scan remembers that it looked
+    ctx = Context(job="J", tasks=CTX.tasks, preds={}, human_time=CTX.human_time,
+                  robot_time=CTX.robot_time)
+    inp = ScanInputs(human_estimate=("T14", 27.0))
+    looked = dynamic._critical(EX, ctx, inp, [])
+    assert looked.schedule == EX.schedule and looked.decided
+    assert dynamic._critical(looked, ctx, inp, []) is looked  # same state: not again
+    # with T10 in T11's chain the same state is not looked at again either …
+    assert dynamic._critical(looked, CTX, inp, []) is looked
+    # … until a task ends (T13, say): decided again, and T10 goes first
+    ended = replace(looked, finished=looked.finished | {"T13"})
+    moved = dynamic._critical(ended, CTX, inp, acts := [])
+    assert moved.schedule.level(Agent.ROBOT, 0)[0] == "T10"
+    assert acts == [WentAhead(Agent.ROBOT, ("T10",), 0, "critical")]

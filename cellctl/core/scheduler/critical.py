@@ -1,21 +1,30 @@
-"""The robot's next task by the longest path (DESIGN §3.4, beyond: `fill` with the look-ahead).
+"""The robot's next task by the job's estimated end (DESIGN §3.4, beyond: `fill` with the
+look-ahead).
 
 With both barriers gone (`reschedule = "fill"`, `lookahead = true`) the levels no longer pace
-the job; what does is the longest chain of work still to do. The human's order is fixed (only
-messages change it, §3.3), so that chain runs over the precedences *and* the human's order, at
-the human's nominal times scaled by the pace kept so far in the job (clamped as `scaled` does)
-and the robot's nominal times. When the robot is free, its next task is the one of its tasks
-still to start, in any level, that heads the longest such chain (ties: the plan's order) among
-those whose missing predecessors are only in the human's hands — a task that waits for the
-robot's own work cannot be first. It goes to the front of the robot's level; `fill` then runs
-ready tasks that fit before it if it still waits for the human. The plan's order is what a
-list scheduler at nominal times would pick only when the plan already put the critical task
-first, which it need not: the MILP balances the levels, not the chain through the barrier.
+the job; the longest chain of work still to do does, and the plan's robot order need not
+serve it: the MILP balances levels, it does not see the chain through the barrier (measured,
+random/robot: the robot doing a long task of level 3 while the human waits for its 8-s task
+of level 4). So when the robot is free, each of its tasks still to start, in any level, whose
+missing predecessors are only in the human's hands, is tried first: the job's end is
+estimated with each agent in its order and no barrier (the human's task in hand by monitorH,
+their later tasks at the pace kept so far in the job, the robot's at nominal), on the nominal
+times and on DRAWS − 1 seeded lognormal draws of every task's time. A task goes first only if
+the job then ends earlier at nominal times than in the robot's order, no later on any draw and
+earlier on at least half of them (so at nominal times a job never ends later than going ahead
+in the plan's order, and a move that only nominal times favour is not made: measured, a move
+taken on nominal times alone made a random/robot shift 6 % longer than plain); of those, the
+earliest on the draws' sum. The decision is taken again only when a task ends, starts or
+moves (dynamic.py keeps the state it was taken in), not on every scan's new estimate. The
+human's order is never touched (§3.3). `fill` then runs ready tasks that fit before it if it
+still waits for the human.
 """
 
 from __future__ import annotations
 
+import functools
 import math
+import random
 from dataclasses import replace
 
 from cellctl.core.model import Agent
@@ -23,6 +32,9 @@ from cellctl.core.scheduler.execution import Context, Execution
 from cellctl.core.scheduler.schedule import Schedule, blocked_task
 
 _EPS = 1e-6
+DRAWS = 17  # nominal and 16 draws of the tasks' times
+WIN = 0.5  # … a move must win on half of them and lose on none
+SPREAD = 0.3  # the draws' lognormal sigma (a person's times; the study's families: 0.15-0.3)
 
 
 def chain_tails(ex: Execution, ctx: Context, pace: float) -> dict[str, float]:
@@ -58,14 +70,21 @@ def _orders(ex: Execution, s: Schedule) -> tuple[list[str], list[str]]:
     return human, robot
 
 
-def estimated_end(ex: Execution, ctx: Context, s: Schedule, pace: float, human_left: float
-                  ) -> float:
+@functools.cache
+def spread(k: int, task: str) -> float:
+    """Draw k of a task's time factor (k = 0: nominal): lognormal, sigma SPREAD, seeded by
+    the task's name, so every scan weighs the same futures."""
+    return 1.0 if k == 0 else random.Random(f"{k}-{task}").lognormvariate(0.0, SPREAD)
+
+
+def estimated_end(ex: Execution, ctx: Context, s: Schedule, pace: float, human_left: float,
+                  k: int = 0) -> float:
     """When the job would end with each agent in its order of `s`, no barrier, every task at
     its start's earliest (the human's in hand by monitorH, later ones at the pace); inf when
     the orders and the precedences wait on each other."""
     human, robot = _orders(ex, s)
-    dur = {t: ctx.human_time.get(t, 0.0) * pace for t in human}
-    dur.update({t: ctx.robot_time.get(t, 0.0) for t in robot})
+    dur = {t: ctx.human_time.get(t, 0.0) * pace * spread(k, t) for t in human}
+    dur.update({t: ctx.robot_time.get(t, 0.0) * spread(k, t) for t in robot})
     if ex.human is not None:
         dur[ex.human] = human_left
     after: dict[str, list[str]] = {t: [p for p in ctx.preds.get(t, ()) if p in dur]
@@ -107,7 +126,7 @@ def critical_first(ex: Execution, ctx: Context, pace: float, human_left: float) 
     if len(waiting) < 2:
         return ex
     tail = chain_tails(ex, ctx, pace)
-    keep = estimated_end(ex, ctx, s, pace, human_left)
+    keep = [estimated_end(ex, ctx, s, pace, human_left, k) for k in range(DRAWS)]
     in_hand = [t for t in (ex.human, ex.robot) if t is not None]
     first = s.level(Agent.ROBOT, ex.level)[:1]
     best: tuple[float, float, int] | None = None
@@ -119,11 +138,19 @@ def critical_first(ex: Execution, ctx: Context, pace: float, human_left: float) 
             if (t,) == first or ctx.preds.get(t, frozenset()) & waiting:
                 continue  # already first, or waits for the robot's own work
             moved = _to_front(s, ex.level, li, t)
-            end = estimated_end(ex, ctx, moved, pace, human_left)
-            key = (end, -tail[t], k)
-            if end < keep - _EPS and (best is None or key < best) and blocked_task(
-                    moved, ex.level, ctx.preds, ex.finished, in_hand) is None:
-                best, chosen = key, moved
+            ends = []
+            for d in range(DRAWS):  # earlier at nominal, never later on a draw
+                e = estimated_end(ex, ctx, moved, pace, human_left, d)
+                if e > keep[d] - (_EPS if d == 0 else -_EPS):
+                    break
+                ends.append(e)
+            else:
+                if sum(e < kd - _EPS for e, kd in zip(ends, keep, strict=True)) < WIN * DRAWS:
+                    continue
+                key = (sum(ends), -tail[t], k)
+                if (best is None or key < best) and blocked_task(
+                        moved, ex.level, ctx.preds, ex.finished, in_hand) is None:
+                    best, chosen = key, moved
     return ex if chosen is None else replace(ex, schedule=chosen)
 
 

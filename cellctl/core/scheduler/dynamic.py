@@ -168,10 +168,13 @@ def step(ex: Execution, ctx: Context, inp: ScanInputs, *, reschedule_on: bool = 
 def _critical(ex: Execution, ctx: Context, inp: ScanInputs, actions: list[Action]
               ) -> Execution:
     """The robot's critical task first (critical.py); a task from a later level went ahead."""
+    key = (ex.level, ex.schedule, ex.finished, ex.human, ex.robot)
+    if ex.decided == key:
+        return ex  # nothing ended or moved since: the same answer (and 17 estimates saved)
     lo, hi = PACE_LIMITS
     new = critical_first(ex, ctx, min(hi, max(lo, inp.human_pace)), _in_hand_left(ex, ctx, inp))
     if new is ex:
-        return ex
+        return replace(ex, decided=key)
     before = set(ex.schedule.level(Agent.ROBOT, ex.level))
     if set(new.schedule.level(Agent.ROBOT, ex.level)) <= before:
         return new  # an order within the level: nothing went ahead

@@ -82,6 +82,9 @@ class Execution:
     origin: tuple[tuple[int, tuple[str, ...]], ...] = ()
     # robot tasks brought into this level by going ahead, and the level each came from
     ahead_from: tuple[tuple[str, int], ...] = ()
+    # the state (level, schedule, finished, tasks in hand) the robot's critical task was last
+    # looked for in without a move (critical.py: decided again only when one of them changes)
+    decided: tuple[object, ...] = ()
 
     def in_hand(self, agent: Agent) -> str | None:
         return self.human if agent is Agent.HUMAN else self.robot
