@@ -11,13 +11,15 @@ estimated with each agent in its order and no barrier (the human's task in hand 
 their later tasks at the pace kept so far in the job, the robot's at nominal), on the nominal
 times and on DRAWS − 1 seeded lognormal draws of every task's time. A task goes first only if
 the job then ends earlier at nominal times than in the robot's order, no later on any draw and
-earlier on at least half of them (so at nominal times a job never ends later than going ahead
-in the plan's order, and a move that only nominal times favour is not made: measured, a move
-taken on nominal times alone made a random/robot shift 6 % longer than plain); of those, the
-earliest on the draws' sum. The decision is taken again only when a task ends, starts or
-moves (dynamic.py keeps the state it was taken in), not on every scan's new estimate. The
-human's order is never touched (§3.3). `fill` then runs ready tasks that fit before it if it
-still waits for the human.
+earlier on three in four of them (so at nominal times a job never ends later than going ahead
+in the plan's order, and a move that only nominal times favour is not made: measured, moves
+taken on nominal times alone made a random/robot shift 6 % longer than plain, and on half the
+draws random/slow shifts 3 % longer); of those, the earliest on the draws' sum. Only while
+the human still works in the level: a human done with it would wait at the barrier for the
+moved task whenever the look-ahead's guard holds them. The decision is taken again only
+when a task ends, starts or moves (dynamic.py keeps the state it was taken in), not on every
+scan's new estimate. The human's order is never touched (§3.3). `fill` then runs ready tasks
+that fit before it if it still waits for the human.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ from cellctl.core.scheduler.schedule import Schedule, blocked_task
 
 _EPS = 1e-6
 DRAWS = 17  # nominal and 16 draws of the tasks' times
-WIN = 0.5  # … a move must win on half of them and lose on none
+WIN = 0.75  # … a move must win on three in four of them and lose on none
 SPREAD = 0.3  # the draws' lognormal sigma (a person's times; the study's families: 0.15-0.3)
 
 
@@ -119,8 +121,8 @@ def critical_first(ex: Execution, ctx: Context, pace: float, human_left: float) 
     estimated times, if that is earlier than in the robot's order — so at nominal times it
     never ends later than going ahead in the plan's order. Ties: the longer chain, then the
     plan's order. `ex` unchanged when the robot holds a task or nothing is better."""
-    if ex.done or ex.robot is not None:
-        return ex
+    if ex.done or ex.robot is not None or not ex.human_busy_in_level():
+        return ex  # a human done with the level would wait for the moved task at the barrier
     s = ex.schedule
     waiting = {t for li in range(ex.level, s.n_levels) for t in s.level(Agent.ROBOT, li)}
     if len(waiting) < 2:
