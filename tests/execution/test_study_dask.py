@@ -71,3 +71,18 @@ def test_a_worker_killed_mid_study_costs_only_its_shifts(cluster, paper_cell):
 def test_a_bad_executor_is_named(bad):
     with pytest.raises(ValueError, match="local or dask://HOST:PORT"):
         check_executor(bad)
+
+
+def test_bench_study_warms_both_executors_and_counts_them_alike():
+    """`cellctl bench --only study`: both executors run the same units on 2 warmed workers,
+    taking turns; the figures come with their rounds, loads and CPU per shift (no timing is
+    asserted: DESIGN §12)."""
+    from cellctl.bench import study as bench
+
+    out = bench.run(quick=True)
+    assert out["shifts"] == 4 and out["cores"] == 2 and out["same_records"] is True
+    assert [set(r) for r in out["rounds"]] == [{"load_1min", "local", "dask"}]
+    assert out["shifts_per_s_per_core_local"] == out["rounds"][0]["local"] > 0
+    assert out["shifts_per_s_per_core_dask"] == out["rounds"][0]["dask"] > 0
+    assert out["cpu_s_per_shift_local"] > 0 and out["cpu_s_per_shift_dask"] > 0
+    assert len(out["load_avg_before"]) == len(out["load_avg_after"]) == 3
