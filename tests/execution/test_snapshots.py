@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 
+from cellctl.runtime.ports.events import EmergencyStop
 from cellctl.runtime.scan.clock import VirtualClock
 from cellctl.runtime.scan.image import snapshot_json
 from cellctl.runtime.scan.loop import ScanRunner
@@ -29,7 +30,7 @@ def test_snapshots_say_what_each_scan_saw_did_and_why_agents_wait(paper_cell, pl
     times = [s.inputs.time for s in snaps]
     assert times == sorted(times) and all(s.outputs.time == s.inputs.time for s in snaps)
     # the stop reached the scan as an input event, and the robot's task was cut by it
-    stop = next(s for s in snaps if any(e.name == "emergency_stop" for e in s.inputs.events))
+    stop = next(s for s in snaps if any(isinstance(e, EmergencyStop) for e in s.inputs.events))
     assert stop.inputs.time >= 3.0
     assert stop.states["robot"] == "estop"
     # the stop never clears: the stall faults the cell; the last scan says why agents wait

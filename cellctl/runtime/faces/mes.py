@@ -25,9 +25,10 @@ METHODS = ("EnqueueJobs", "StartShift", "Hold", "Release")
 _log = logs.get_logger("cellctl.runtime.faces.mes")
 
 
-@dataclass
+@dataclass(frozen=True)
 class PlantRequest:
-    """One method call waiting for its scan; `reply(status, reason)` answers the caller."""
+    """One method call waiting for its scan (an input-image event of its own type);
+    `reply(status, reason)` answers the caller."""
 
     method: str
     args: tuple[Any, ...]
@@ -35,10 +36,6 @@ class PlantRequest:
     reply: Callable[[str, str], None] = field(repr=False, default=lambda s, r: None)
     # the scan takes the request only if the caller has not given up on it (time-out)
     claim: Callable[[], bool] = field(repr=False, default=lambda: True)
-    kind: str = "opcua"  # the input image's event kind
-    name: str = ""
-    task: str | None = None
-    time: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -21,8 +21,10 @@ from typing import Any
 from cellctl import logs
 from cellctl.core.levels import level_number
 from cellctl.core.model import Agent, Cell
+from cellctl.core.scheduler.execution import Message
 from cellctl.runtime.faces.screen import ScreenPress
-from cellctl.runtime.ports.robot_map import RobotTrack, WorldEvent, robot_op, robot_world_events
+from cellctl.runtime.ports.events import PanelHealth, RobotStatus
+from cellctl.runtime.ports.robot_map import RobotTrack, robot_op, robot_status
 from cellctl.runtime.ports.robot_poller import CommandWritten, RobotPoller
 from cellctl.runtime.scan.image import Health, OutputImage
 from drivers import ur_registers as ur
@@ -62,7 +64,7 @@ class BusWorld:
         self.track = RobotTrack()  # the execute in flight, its abort, a task reported lost
         self._human_task: str | None = None
         self._presses: list[ButtonPress] = []  # waiting for the cell chart's answer
-        self._out: list[WorldEvent] = []
+        self._out: list[Message | RobotStatus | PanelHealth] = []
         self._now = 0.0
         self._state = "idle"
         self._adopted: set[str] = set()  # tasks the robot runs already (a resumed shift)
@@ -113,7 +115,7 @@ class BusWorld:
         self._adopted.add(task)
         self.track.task = task
 
-    def read(self, now: float) -> list[WorldEvent]:
+    def read(self, now: float) -> list[Message | RobotStatus | PanelHealth]:
         self._now = now
         self.robot.beat()  # PC_HEARTBEAT: the scan runs (never behind a commit)
         state, events = self.robot.take()
@@ -128,15 +130,15 @@ class BusWorld:
         for p in self.panel.poll():
             if isinstance(p, ButtonPress):
                 self._presses.append(p)
-                self._emit("press", p.message, self.by_number.get(p.task))
+                self._out.append(Message(Agent.HUMAN, p.message, self.by_number.get(p.task), now))
             elif isinstance(p, PanelLost):
                 self.panel_online = False
                 self.records.append({"kind": "panel_lost", "t": now, "reason": p.reason})
-                self._emit("panel", "lost", reason=p.reason)
+                self._out.append(PanelHealth(now, False, p.reason))
             elif isinstance(p, PanelOnline):
                 self.panel_online = True
                 self.records.append({"kind": "panel_online", "t": now})
-                self._emit("panel", "online")
+                self._out.append(PanelHealth(now, True))
             elif isinstance(p, PanelAnswered):  # refused by the driver: a message all the same
                 names = {1: "done", 2: "delegate", 3: "reassign"}
                 self.records.append({
@@ -163,7 +165,7 @@ class BusWorld:
         if self.screen is not None:  # a touch on the screen enters as a panel press does
             for sp in self.screen.take_presses():
                 self._presses.append(sp)
-                self._emit("press", sp.message, sp.task, via="screen")
+                self._out.append(Message(Agent.HUMAN, sp.message, sp.task, now, via="screen"))
         if self.wrists is not None:
             bad = self.wrists.counters.malformed
             if bad != self._wrist_bad:  # a counted, logged, journaled fault of that peer
@@ -306,8 +308,4 @@ class BusWorld:
                                  "task": self.track.task})
             return
         # the one mapping of the driver's events to the chart's inputs (both worlds use it)
-        self._out += robot_world_events(e, state, self.track, self._now, self.records,
-                                        self.level)
-
-    def _emit(self, kind: str, name: str, task: str | None = None, **data: Any) -> None:
-        self._out.append(WorldEvent(self._now, kind, name, task, data))
+        self._out += robot_status(e, state, self.track, self._now, self.records, self.level)

@@ -8,11 +8,22 @@ simulation cannot read a stop differently from the real cell.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 from cellctl import logs
 from cellctl.core.levels import level_number
+from cellctl.runtime.ports.events import (
+    EmergencyStop,
+    ProtectiveStop,
+    RobotAborted,
+    RobotCleared,
+    RobotFailed,
+    RobotFinished,
+    RobotHomed,
+    RobotStatus,
+)
 from drivers import ur_registers as ur
 from drivers.robot_events import (
     CommandFinished,
@@ -30,17 +41,6 @@ from drivers.robot_events import (
 _log = logs.get_logger("cellctl.runtime.ports.robot_map")
 
 
-@dataclass(frozen=True)
-class WorldEvent:
-    """One input for the controller: a panel press or a robot status change."""
-
-    time: float
-    kind: str  # press | robot | panel
-    name: str  # press: done/delegate/reassign; robot: finished/failed/aborted/homed/…
-    task: str | None = None
-    data: dict[str, Any] = field(default_factory=dict)
-
-
 @dataclass
 class RobotTrack:
     """What the world knows of the robot's work: the task of the execute in flight and
@@ -51,14 +51,12 @@ class RobotTrack:
     lost: str | None = None  # the task a stop already reported lost (its ABORTED to come)
 
 
-def robot_world_events(e: Any, state: RobotState, track: RobotTrack, now: float,
-                       records: list[dict[str, Any]], level: int | None = None,
-                       ) -> list[WorldEvent]:
+def robot_status(e: Any, state: RobotState, track: RobotTrack, now: float,
+                 records: list[dict[str, Any]], level: int | None = None,
+                 ) -> list[RobotStatus]:
     """The robot chart's inputs for one driver event (`records`: what the journal keeps)."""
-    out: list[WorldEvent] = []
-
-    def emit(name: str, task: str | None = None, **data: Any) -> None:
-        out.append(WorldEvent(now, "robot", name, task, data))
+    out: list[RobotStatus] = []
+    emit = out.append
 
     if isinstance(e, CommandTaken):
         records.append({"kind": "robot_taken", "t": now, "seq": e.seq, "code": int(e.code),
@@ -67,7 +65,7 @@ def robot_world_events(e: Any, state: RobotState, track: RobotTrack, now: float,
         records.append({"kind": "robot_finished", "t": now, "seq": e.seq, "code": int(e.code),
                         "status": int(e.status), "fault": e.fault})
         if e.code == ur.Command.HOME:
-            emit("homed")
+            emit(RobotHomed(now))
             return out
         task, track.task = track.task, None
         lost, track.lost = track.lost, None
@@ -75,20 +73,20 @@ def robot_world_events(e: Any, state: RobotState, track: RobotTrack, now: float,
                 task is None or task == lost):
             return out  # the restarted program's word on a task already reported lost
         if e.status == ur.Status.DONE:  # also an abort that came after the task's end
-            emit("finished", task)
+            emit(RobotFinished(now, task))
         elif e.status == ur.Status.FAILED:
-            emit("failed", task, fault=e.fault)
+            emit(RobotFailed(now, task, e.fault))
         elif track.abort_sent:
-            emit("aborted", task)
+            emit(RobotAborted(now, task))
         else:  # aborted by the robot itself (a program stopped under it): task lost
-            _lost(track, task, "robot program stopped", state.ok, emit)
+            _lost(track, task, "robot program stopped", state.ok, now, emit)
     elif isinstance(e, CommandLost):
         records.append({"kind": "robot_lost", "t": now, "seq": e.seq, "reason": e.reason})
         _log.warning("robot command lost", reason=e.reason, agent="robot", task=track.task,
                      level=level_number(level))
         if e.code == ur.Command.EXECUTE and (track.task is None
                                              or track.task != track.lost):
-            _lost(track, track.task, e.reason, state.ok, emit)  # redone after homing
+            _lost(track, track.task, e.reason, state.ok, now, emit)  # redone after homing
     elif isinstance(e, RobotFault):
         kind = getattr(e, "kind", None) or ("emergency_stop" if state.emergency_stop
                                             else "stop")
@@ -98,9 +96,9 @@ def robot_world_events(e: Any, state: RobotState, track: RobotTrack, now: float,
         # an emergency stop (or a stopped program) loses the task in hand; every other
         # stop holds it: it goes on when the stop clears (paused, not stopped)
         if kind not in ("emergency_stop", "program_stopped"):
-            emit("protective_stop", track.task, reason=e.reason)
+            emit(ProtectiveStop(now, track.task, e.reason))
         elif track.task is None or track.task != track.lost:  # once per task
-            _lost(track, track.task, e.reason, False, emit)
+            _lost(track, track.task, e.reason, False, now, emit)
     elif isinstance(e, RobotConnected):
         records.append({"kind": "robot_connected", "t": now, "readback": list(e.readback)})
     elif isinstance(e, DashboardAction):
@@ -115,18 +113,19 @@ def robot_world_events(e: Any, state: RobotState, track: RobotTrack, now: float,
         records.append({"kind": "robot_disconnected", "t": now, "reason": e.reason})
     elif isinstance(e, RobotFaultCleared):
         records.append({"kind": "robot_cleared", "t": now})
-        emit("cleared")
+        emit(RobotCleared(now))
     return out
 
 
-def _lost(track: RobotTrack, task: str | None, reason: str, cleared: bool, emit: Any) -> None:
+def _lost(track: RobotTrack, task: str | None, reason: str, cleared: bool, now: float,
+          emit: Callable[[RobotStatus], None]) -> None:
     """The task in hand is gone (an e-stop, a stopped program, a robot that restarted):
     reported once — its ABORTED after the restart, a repeated fault, say nothing more — the
     chart homes and the task is done again."""
     track.lost = task
-    emit("emergency_stop", task, reason=reason)
+    emit(EmergencyStop(now, task, reason))
     if cleared:
-        emit("cleared")
+        emit(RobotCleared(now))
 
 
 def robot_op(c: Any, cell: Any, track: RobotTrack, position: int,

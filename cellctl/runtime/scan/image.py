@@ -15,20 +15,25 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from cellctl.core.model import Plan
+from cellctl.core.scheduler.execution import Message
+from cellctl.runtime.faces.mes import PlantRequest
+from cellctl.runtime.ports.base import Health
+from cellctl.runtime.ports.events import PanelHealth, RobotStatus
+from statecharts.commands import Answered, RobotCommand, ShowTask
 
+__all__ = ["Health", "InputEvent", "InputImage", "OutputCommand", "OutputImage",
+           "ScanSnapshot", "snapshot_json"]
 
-@dataclass(frozen=True)
-class Health:
-    """A peer's readiness; `reason` says why when it is not ready."""
-
-    ready: bool = True
-    reason: str | None = None
+# one type per crossing: a press (the core's Message), a robot status change, the panel's
+# health, a plant's request
+InputEvent = Message | RobotStatus | PanelHealth | PlantRequest
+OutputCommand = RobotCommand | ShowTask
 
 
 @dataclass(frozen=True)
 class InputImage:
     time: float
-    events: tuple[Any, ...] = ()  # WorldEvent: presses, robot status changes, panel health
+    events: tuple[InputEvent, ...] = ()  # presses, robot status changes, panel health, plant
     plan: Plan | None = None  # a plan the planning worker finished since the last scan
     robot: Health = Health()
     panel: Health = Health()
@@ -38,9 +43,9 @@ class InputImage:
 @dataclass(frozen=True)
 class OutputImage:
     time: float
-    commands: tuple[Any, ...] = ()  # RobotCommand and ShowTask of the charts, in order
+    commands: tuple[OutputCommand, ...] = ()  # of the charts, in order
     display: str = "idle"  # the cell's state for the panel: running, planning, paused, …
-    replies: tuple[Any, ...] = ()  # Answered: the answer to each message of this scan
+    replies: tuple[Answered, ...] = ()  # the answer to each message of this scan
 
 
 @dataclass(frozen=True)

@@ -24,6 +24,20 @@ from cellctl.core.monitoring.monitor import HumanMonitor
 from cellctl.core.scheduler import execution as ex_
 from cellctl.core.scheduler.dynamic import ScanInputs
 from cellctl.core.scheduler.reschedule import robot_remaining
+from cellctl.runtime.faces.mes import PlantRequest
+from cellctl.runtime.ports.events import (
+    ROBOT_STATUS,
+    STOPS,
+    EmergencyStop,
+    PanelHealth,
+    ProtectiveStop,
+    RobotAborted,
+    RobotCleared,
+    RobotFailed,
+    RobotFinished,
+    RobotHomed,
+    RobotStatus,
+)
 from cellctl.runtime.scan.clock import Clock
 from cellctl.runtime.scan.image import Health, InputImage, OutputImage, ScanSnapshot
 from cellctl.runtime.scan.timers import ScanTimers
@@ -204,18 +218,18 @@ class ScanRunner:
             hook(now)
         image = self._freeze(now)
         self._input = image
-        for e in image.events:  # the panel's health first: it decides what a level may start
-            if e.kind == "panel":
-                self.cellchart.panel(online=e.name == "online", reason=e.data.get("reason"))
-        for e in image.events:  # human first, then robot (the fixed order of the scan)
-            if e.kind == "press":
-                self.human.press(kind=e.name, task=e.task, time=e.time,
-                                 via=(e.data or {}).get("via", ""))
-        for e in image.events:
-            if e.kind == "robot":
+        events = image.events
+        for e in events:  # the panel's health first: it decides what a level may start
+            if isinstance(e, PanelHealth):
+                self.cellchart.panel(online=e.online, reason=e.reason)
+        for e in events:  # human first, then robot (the fixed order of the scan)
+            if isinstance(e, ex_.Message) and e.source is Agent.HUMAN:
+                self.human.press(kind=e.kind, task=e.task, time=e.time, via=e.via)
+        for e in events:
+            if isinstance(e, ROBOT_STATUS):
                 self._robot_event(e)
-        for e in image.events:  # the plant's requests, after the cell's own inputs
-            if e.kind == "opcua" and self.desk is not None and e.claim():
+        for e in events:  # the plant's requests, after the cell's own inputs
+            if isinstance(e, PlantRequest) and self.desk is not None and e.claim():
                 call = self.desk.handle(e)
                 self.trail(call, self._level())
                 self._answers.append((e, call))
@@ -241,22 +255,29 @@ class ScanRunner:
         timers = (ROBOT_TIMER,) if self.timers.expired(ROBOT_TIMER, now) else ()
         return InputImage(now, events, self.planning.poll(), robot, panel, timers)
 
-    def _robot_event(self, e: Any) -> None:
-        if e.name in ("protective_stop", "emergency_stop") and self._stopped_since is None:
+    def _robot_event(self, e: RobotStatus) -> None:
+        if isinstance(e, STOPS) and self._stopped_since is None:
             self._stopped_since = e.time
-        elif e.name == "cleared" and self._stopped_since is not None:
+        elif isinstance(e, RobotCleared) and self._stopped_since is not None:
             self._stopped_s += e.time - self._stopped_since
             self._stopped_since = None
-        if e.name == "failed":
-            self.robot.failed(fault=f"fault code {e.data.get('fault', 1)}", time=e.time)
-        elif e.name == "protective_stop":
-            self.timers.pause(ROBOT_TIMER, e.time)
-            self.robot.protective_stop(time=e.time)
-        elif e.name == "cleared":
-            self.timers.resume(ROBOT_TIMER, e.time)
-            self.robot.cleared(time=e.time)
-        else:
-            getattr(self.robot, e.name)(time=e.time)
+        match e:
+            case RobotFailed():
+                self.robot.failed(fault=f"fault code {e.fault}", time=e.time)
+            case ProtectiveStop():
+                self.timers.pause(ROBOT_TIMER, e.time)
+                self.robot.protective_stop(time=e.time)
+            case RobotCleared():
+                self.timers.resume(ROBOT_TIMER, e.time)
+                self.robot.cleared(time=e.time)
+            case EmergencyStop():
+                self.robot.emergency_stop(time=e.time)
+            case RobotFinished():
+                self.robot.finished(time=e.time)
+            case RobotAborted():
+                self.robot.aborted(time=e.time)
+            case RobotHomed():
+                self.robot.homed(time=e.time)
 
     def _inputs(self, now: float, notes: list[ex_.Message]) -> ScanInputs:
         est = None

@@ -9,9 +9,9 @@ from __future__ import annotations
 from typing import Any
 
 from cellctl.core.model import Agent
+from cellctl.core.scheduler.execution import Message
 from cellctl.runtime.faces.screen import ScreenPress, ScreenServer
 from cellctl.runtime.faces.screen_state import LastAnswer, screen_state
-from cellctl.runtime.ports.robot_map import WorldEvent
 from statecharts.commands import Answered
 
 
@@ -25,7 +25,7 @@ def attach_screen(runner: Any, world: Any, screen: ScreenServer) -> None:
         events = list(read(now))
         for p in screen.take_presses():
             pending.append(p)
-            events.append(WorldEvent(now, "press", p.message, p.task, {"via": "screen"}))
+            events.append(Message(Agent.HUMAN, p.message, p.task, now, via="screen"))
         return events
 
     def observe(cmd: Any, level: int | None) -> None:

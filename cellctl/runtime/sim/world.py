@@ -31,7 +31,9 @@ from typing import Any
 from cellctl import logs
 from cellctl.core.model import Agent, Cell
 from cellctl.core.scenario import Scenario, ScenarioEvent
-from cellctl.runtime.ports.robot_map import RobotTrack, WorldEvent, robot_op, robot_world_events
+from cellctl.core.scheduler.execution import Message
+from cellctl.runtime.ports.events import RobotStatus
+from cellctl.runtime.ports.robot_map import RobotTrack, robot_op, robot_status
 from drivers.robot_events import CommandFinished
 from drivers.robot_local import LocalRobot, run_sync
 from sim_bus.human_motion import MotionTrace, Template, execute, make_template
@@ -63,7 +65,7 @@ class SimWorld:
         self._queue: list[tuple[float, int, Callable[[], None]]] = []
         self._seq = 0
         self._now = 0.0
-        self._out: list[WorldEvent] = []
+        self._out: list[Message | RobotStatus] = []
         self.job: str | None = None
         self.t0 = 0.0
         self._seen_jobs: set[str] = set()
@@ -115,7 +117,7 @@ class SimWorld:
             times.append(self._now)
         return min(times) if times else None
 
-    def read(self, now: float) -> list[WorldEvent]:
+    def read(self, now: float) -> list[Message | RobotStatus]:
         """Everything that happened up to `now`, in time order (the input image's events)."""
         while self._queue and self._queue[0][0] <= now + 1e-9:
             t, _, fn = heapq.heappop(self._queue)
@@ -126,8 +128,9 @@ class SimWorld:
         out, self._out = self._out, []
         return out
 
-    def _emit(self, kind: str, name: str, task: str | None = None, **data: Any) -> None:
-        self._out.append(WorldEvent(self._now, kind, name, task, data))
+    def _press(self, message: str, task: str | None) -> None:
+        """The simulated human presses a button: the press as the panel port gives it."""
+        self._out.append(Message(Agent.HUMAN, message, task, self._now))
 
     # jobs and scenario triggers ---------------------------------------------------------
     def start_job(self, job: str, t0: float) -> None:
@@ -167,7 +170,7 @@ class SimWorld:
         _log.info("scenario event", job=self.job, level=None, task=ev.task,
                   agent=ev.source.value, message=ev.message, t=round(self._now, 3))
         if ev.source is Agent.HUMAN:
-            self._emit("press", ev.message, ev.task)
+            self._press(ev.message, ev.task)
         else:
             self.program.step(self._now)  # the model up to the event's moment, then the event
             self.program.apply(ev, self._now)
@@ -211,7 +214,7 @@ class SimWorld:
     def _human_done(self, token: int, task: str) -> None:
         if token != self._h_token:
             return  # the task was taken away before the human finished it
-        self._emit("press", "done", task)
+        self._press("done", task)
         self._trigger("after_done", task)
 
     # the robot: sim_bus's program model behind the real driver -----------------------
@@ -231,7 +234,7 @@ class SimWorld:
             # scan that sees it may come later on a coarse scan period)
             t = min(self._now, self.program.status_at) if isinstance(e, CommandFinished) \
                 else self._now
-            self._out += robot_world_events(e, state, self.track, t, self.records)
+            self._out += robot_status(e, state, self.track, t, self.records)
 
     def _robot_waits(self) -> bool:
         """The handshake needs another scan (a command to write or to see taken, a fault
