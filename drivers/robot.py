@@ -1,7 +1,9 @@
 """The robot driver's face: the handshake of DESIGN §7.1 over an abstract register link.
 
-Like python-can's `BusABC`, the public `scan()` is a template around four internals (`_open`,
-`_close`, `_read`, `_write`); back-ends: Modbus TCP (`robot_modbus.ModbusRobot`) and an
+Like python-can's `BusABC`, the public `start()`, `scan()` and `reconcile()` are templates
+around a few internals (`_open`, `_close`, `_read`, `_write`, and the hooks `_before_start`,
+`_before_scan`, `_after_scan`); callers see the handshake only through `pending` (a
+read-only view) and the events it drains; back-ends: Modbus TCP (`robot_modbus.ModbusRobot`) and an
 in-process link to the simulated robot (`robot_local.LocalRobot`). The rules, once:
 129–131 first, CMD_SEQ alone after; a new execute/home only when the robot is ready (ACK_SEQ
 = CMD_SEQ, not busy, RUNNING, no stop flag, heartbeat fresh, the Dashboard content); an abort
@@ -20,34 +22,34 @@ import dataclasses
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from cellctl.logs import get_logger
 from drivers import robot_handshake as rules
+from drivers import robot_resume
 from drivers import ur_registers as ur
 from drivers.robot_events import (
     CommandLost,
+    CommandWritten,
     DashboardAction,
     FaultKind,
     Handshake,
-    RobotConnected,
+    LinkError,
+    Pending,
+    Reconciled,
     RobotDisconnected,
     RobotEvent,
-    RobotFault,
-    RobotFaultCleared,
     RobotState,
 )
-from drivers.robot_follow import follow, may_send
+from drivers.robot_follow import may_send
+from drivers.robot_ops import Abort, Execute, Home, RobotOp, Withdraw
+from drivers.robot_poll import BACKOFF_FIRST_S, HEARTBEAT_STALE_S, connect, poll, set_faults
 
-HEARTBEAT_STALE_S = 1.0
-BACKOFF_FIRST_S = 0.1
-BACKOFF_MAX_S = 2.0
-POSE_EVERY = 25  # read joints and TCP pose every N scans
-STATE_EVERY = 2  # robot mode and stop flags every N scans (and before any command is sent)
+if TYPE_CHECKING:
+    from drivers.ur_supervisor import DashboardSupervisor
+
+__all__ = ["HEARTBEAT_STALE_S", "LinkError", "RobotDriver"]
 WATCHDOG_MIN_WALL_S = 1.0  # accelerated runs: a loaded PC's own stalls are wall time
-
-
-class LinkError(Exception):
-    """The register link failed (connection lost, timeout, exception response)."""
 
 
 class RobotDriver(ABC):
@@ -86,6 +88,8 @@ class RobotDriver(ABC):
         self._seen_healthy = False
         self._withdraw_reason: str | None = None  # the untaken command on the wire goes back
         self._scans = 0
+        self._reported: Handshake | None = None  # the last command reported written
+        self.supervisor: DashboardSupervisor | None = None  # the back-end's Dashboard, if any
         self.counters: dict[str, int] = {"reconnects": 0, "link_errors": 0, "writes": 0,
                                          "requests": 0}  # requests: every read and write sent
 
@@ -110,21 +114,69 @@ class RobotDriver(ABC):
         """Back-end hook after the readback (e.g. check the program plays)."""
         return None
 
+    async def _before_start(self) -> None:
+        """Back-end hook: start-up work before the first scan (e.g. the Dashboard's)."""
+        return None
+
+    async def _before_scan(self) -> None:
+        """Back-end hook at the start of every scan."""
+        return None
+
+    def _after_scan(self, state: RobotState) -> None:
+        """Back-end hook at the end of every scan, with the state it read."""
+        return None
+
+    def _note_stops(self, state: RobotState) -> None:
+        """Tell the Dashboard supervisor which stop the registers show."""
+        sup = self.supervisor
+        if sup is not None and state.connected:
+            sup.note_protective_stop(state.protective_stop)
+            if state.emergency_stop:
+                sup.note_emergency_stop()
+
     def _extra_faults(self, stopped: bool) -> tuple[str, ...]:
-        """Back-end hook: faults known outside the registers (e.g. from the Dashboard);
-        `stopped` says whether the registers show a stop or a mode other than RUNNING."""
-        return ()
+        """Faults known outside the registers (the Dashboard's); `stopped` says whether the
+        registers show a stop or a mode other than RUNNING."""
+        return self.supervisor.faults if self.supervisor else ()
 
     def _fault_kind(self, from_registers: FaultKind) -> FaultKind:
-        """Back-end hook: the fault's kind, where more is known than the registers say."""
-        return from_registers
+        """The fault's kind: a stop flag in the registers is certain; else the Dashboard
+        may know more (which stop, a stopped program)."""
+        if from_registers != "not_ready" or self.supervisor is None:
+            return from_registers
+        return self.supervisor.kind() or from_registers
 
     # --- the controller's side ---------------------------------------------------------------
+    async def start(self) -> None:
+        """Start-up: the back-end's own checks (bounded), then the first scan. Never hangs on
+        a dead robot: the scans go on reconnecting."""
+        await self._before_start()
+        await self.scan()
+
+    def apply(self, op: RobotOp) -> None:
+        """One operation the controller asked for (`robot_ops`)."""
+        match op:
+            case Execute(program, job, seq):
+                self.execute(program, job, seq)
+            case Home(program, job, seq):
+                self.home(program, job, seq)
+            case Abort(job, seq):
+                self.abort(job, seq)
+            case Withdraw(reason):
+                self.withdraw(reason)
+
+    async def reconcile(self, seq: int | None, program: int, job: int,
+                        stopping: Callable[[], bool]) -> Reconciled | None:
+        """Crash resume (DESIGN §8), before the scans begin: read the command registers and
+        adopt the journal's execute (`seq`, `program`) only if the robot holds exactly it.
+        None: asked to stop before the robot answered."""
+        return await robot_resume.reconcile(self, seq, program, job, stopping)
+
     def execute(self, program: int, job: int, seq: int | None = None) -> Handshake:
         """Ask for a task's program; written as soon as the robot is ready. `seq`: the
         CMD_SEQ the runtime chose (`next_seq`) and journaled with the command (DESIGN §8),
         used if it is still ahead of what the robot holds then; else another is chosen and
-        reported with the runtime's `CommandWritten`."""
+        reported with `CommandWritten`."""
         return self._queue(Handshake(ur.Command.EXECUTE, program, job, seq=seq))
 
     def home(self, program: int, job: int, seq: int | None = None) -> Handshake:
@@ -190,11 +242,20 @@ class RobotDriver(ABC):
 
     @property
     def inflight(self) -> Handshake | None:
+        """The command on the wire (the caller's own handle, as `execute` returned it)."""
         return self._inflight
 
     @property
     def queued(self) -> Handshake | None:
+        """The command waiting to be written."""
         return self._queued
+
+    @property
+    def pending(self) -> Pending:
+        """The handshake as callers may see it: queued, on the wire, untaken, withdrawing."""
+        cmd = self._inflight
+        return Pending(self._queued is not None, cmd is not None,
+                       cmd is not None and not cmd.taken, self.withdrawing)
 
     def adopt(self, cmd: Handshake) -> None:
         """A restarted controller's command already written (its CMD_SEQ from the journal or
@@ -226,6 +287,21 @@ class RobotDriver(ABC):
     # --- the scan ----------------------------------------------------------------------------
     async def scan(self) -> RobotState:
         """Read inputs, supervise, write the queued command if allowed; return the state."""
+        await self._before_scan()
+        state = await self._handshake_scan()
+        self._after_scan(state)
+        self._report_written()
+        return state
+
+    def _report_written(self) -> None:
+        """A command newly on the wire (written, or adopted) is reported once, with its seq."""
+        cmd = self._inflight
+        if cmd is not None and cmd.written and cmd.seq is not None \
+                and cmd is not self._reported:
+            self._reported = cmd
+            self._events.append(CommandWritten(cmd.seq, int(cmd.code), cmd.program, cmd.job))
+
+    async def _handshake_scan(self) -> RobotState:
         now = self.clock()
         self._scans += 1
         if not self.connected and not await self._connect(now):
@@ -252,39 +328,7 @@ class RobotDriver(ABC):
         return self.state
 
     async def _connect(self, now: float) -> bool:
-        if now < self._next_attempt:
-            return False
-        try:
-            await self._open()
-            readback = await self._read(ur.READBACK_FIRST, ur.READBACK_COUNT)  # first request
-            hs = await self._read(ur.CMD_SEQ, ur.POLL_COUNT)
-            if self.watchdog_ms != hs[ur.PC_WATCHDOG_MS - ur.CMD_SEQ]:
-                await self._write(ur.PC_WATCHDOG_MS, [self.watchdog_ms])
-            self.connected = True
-            self._backoff = BACKOFF_FIRST_S
-            self._hb_value = None
-            self._hb_ticks = 0
-            self._flags = None
-            self.counters["reconnects"] += 1
-            self._events.append(RobotConnected(tuple(readback)))
-            self.log.info("robot connected", readback=readback)
-            if hs[0] == 0 and hs[ur.ACK_SEQ - ur.CMD_SEQ] == 0:
-                self._wrote.clear()  # the robot restarted: its registers are zero again
-                self._unsure.clear()
-            if not self._contacted:
-                await rules.first_contact(self, hs)
-                self._contacted = True
-            elif not self._wrote:
-                rules.note_written(self, ur.CMD_SEQ, hs[:4], landed=True)
-            rules.after_reconnect(self, readback, hs[0], now)
-            await self._after_connect()
-            return True
-        except (LinkError, OSError) as e:
-            await self._close()
-            self._next_attempt = now + self._backoff
-            self._backoff = min(BACKOFF_MAX_S, self._backoff * 2)
-            self.log.debug("robot connect failed", reason=str(e), retry_in=self._backoff)
-            return False
+        return await connect(self, now)
 
     def _lose(self, cmd: Handshake, reason: str) -> None:
         """Report `cmd` lost (the caller has taken it out of the queue or the flight)."""
@@ -321,53 +365,7 @@ class RobotDriver(ABC):
         self.state = RobotState(connected=False, faults=self._faults, fault_kind=self._kind)
 
     async def _poll(self, now: float) -> None:
-        hs = await self._read(ur.HANDSHAKE_FIRST, ur.POLL_COUNT)
-        if (self._flags is None or self._scans % STATE_EVERY == 0 or self._queued is not None
-                or self._faults):
-            mode = (await self._read(ur.ROBOT_MODE, 1))[0]
-            power, pstop, estop = await self._read(ur.FLAGS_FIRST, ur.FLAGS_COUNT)
-            self._flags = (mode, power, pstop, estop)
-        mode, power, pstop, estop = self._flags
-        foreign = rules.foreign_write(self, hs)
-        if foreign is not None and self._foreign is None:
-            self._foreign = foreign
-            self.log.error("foreign write to the command registers", reason=foreign)
-        joints, tcp = self.state.joints_mrad, self.state.tcp
-        if self._scans % POSE_EVERY == 1 or not joints:
-            joints = tuple(await self._read(ur.JOINT_FIRST, ur.JOINT_COUNT))
-            raw = await self._read(ur.TCP_FIRST, ur.TCP_COUNT)
-            tcp = tuple(ur.to_signed(v) for v in raw)  # all six signed (§7.1)
-        if hs[ur.STATUS - ur.CMD_SEQ] not in tuple(ur.Status):
-            raise ValueError(f"STATUS {hs[ur.STATUS - ur.CMD_SEQ]} is not one of "
-                             f"{[int(x) for x in ur.Status]} (DESIGN §7.1)")
-        hb = hs[ur.HEARTBEAT - ur.CMD_SEQ]
-        if hb != self._hb_value:
-            self._hb_ticks += self._hb_value is not None
-            self._hb_value, self._hb_changed = hb, now
-        age = now - self._hb_changed
-        faults: list[str] = [self._foreign] if self._foreign else []
-        if mode != ur.RobotMode.RUNNING:
-            name = ur.RobotMode(mode).name if mode in tuple(ur.RobotMode) else "unknown"
-            faults.append(f"robot mode {name} ({mode}), not RUNNING")
-        if not power:
-            faults.append("robot power is off")
-        if pstop:
-            faults.append("protective stop")
-        if estop:
-            faults.append("emergency stop")
-        if age >= HEARTBEAT_STALE_S:
-            faults.append(f"robot program heartbeat stale for {age:.1f} s (program not running?)")
-        faults.extend(self._extra_faults(bool(pstop or estop or mode != ur.RobotMode.RUNNING)))
-        kind: FaultKind = ("emergency_stop" if estop else "protective_stop" if pstop
-                           else "not_ready")
-        self._set_faults(tuple(faults), self._fault_kind(kind))
-        self.state = RobotState(
-            connected=True, mode=mode, power_on=bool(power), protective_stop=bool(pstop),
-            emergency_stop=bool(estop), heartbeat=hb, heartbeat_age=age,
-            cmd_seq=hs[0], ack_seq=hs[4], status=hs[5], status_program=hs[6], progress=hs[7],
-            fault_code=hs[8], faults=self._faults, fault_kind=self._kind if self._faults else "",
-            joints_mrad=joints, tcp=tcp)
-        follow(self)
+        await poll(self, now)
 
     async def _send(self, now: float) -> None:
         cmd = self._queued
@@ -392,18 +390,4 @@ class RobotDriver(ABC):
         self._set_cmd_seq(seq)
 
     def _set_faults(self, faults: tuple[str, ...], kind: FaultKind = "not_ready") -> None:
-        if faults == self._faults and (kind == self._kind or not faults):
-            return
-        # nothing not yet taken may start after a robot fault (§7.1); a broken link is no
-        # fault of the robot's: a write that did not land is written again after it
-        new_fault = kind != "disconnected" and (not self._faults or self._kind == "disconnected")
-        previous, self._faults, self._kind = self._faults, faults, kind
-        if faults:
-            self._events.append(RobotFault(faults, kind))
-            self.log.warning("robot fault", reason="; ".join(faults), kind=kind)
-            if new_fault and self._seen_healthy:
-                self.withdraw(f"robot fault ({kind}): {'; '.join(faults)}")
-        else:
-            self._seen_healthy = True
-            self._events.append(RobotFaultCleared(previous))
-            self.log.info("robot fault cleared", previous="; ".join(previous))
+        set_faults(self, faults, kind)

@@ -12,6 +12,10 @@ from typing import Literal
 from drivers.ur_registers import Command, Status
 
 
+class LinkError(Exception):
+    """The register link failed (connection lost, timeout, exception response)."""
+
+
 @dataclass(frozen=True)
 class RobotState:
     """The robot's input image, read every scan."""
@@ -161,5 +165,42 @@ class RobotDisconnected:
     reason: str
 
 
-RobotEvent = (RobotFault | RobotFaultCleared | CommandTaken | CommandFinished | CommandLost
-              | RobotConnected | RobotDisconnected | HandshakeRepaired | DashboardAction)
+@dataclass(frozen=True)
+class CommandWritten:
+    """The driver wrote a command (CMD_SEQ `seq`), or adopted one written before a restart:
+    the journal notes the sequence number the robot now holds."""
+
+    seq: int
+    code: int
+    program: int
+    job: int
+
+
+@dataclass(frozen=True)
+class Pending:
+    """The driver's handshake as callers may see it (read-only): what waits to be written,
+    what is on the wire and not yet taken, and whether a withdrawal is being decided."""
+
+    queued: bool = False  # a command waits to be written
+    inflight: bool = False  # a command is written (or being written) and not finished
+    untaken: bool = False  # ... and the robot has not taken it yet
+    withdrawing: bool = False  # a withdrawal of a written command is not decided yet
+
+    @property
+    def settling(self) -> bool:
+        """The handshake needs another scan to settle (a command to write or to see taken)."""
+        return self.queued or self.withdrawing or self.untaken
+
+
+@dataclass(frozen=True)
+class Reconciled:
+    """A restarted controller's last command against what the robot holds (DESIGN §8)."""
+
+    ours: bool  # CMD_SEQ, CMD_CODE and CMD_PROGRAM as journaled: adopted, never rewritten
+    taken: bool = False  # ACK_SEQ = the journaled seq
+    finished: bool = False  # ... and its STATUS already says how it ended
+
+
+RobotEvent = (CommandWritten | RobotFault | RobotFaultCleared | CommandTaken | CommandFinished
+              | CommandLost | RobotConnected | RobotDisconnected | HandshakeRepaired
+              | DashboardAction)

@@ -22,7 +22,6 @@ from collections.abc import Callable, Coroutine
 from typing import Any, Protocol, TypeVar
 
 from drivers.robot import LinkError, RobotDriver
-from drivers.robot_events import FaultKind, RobotState
 from drivers.ur_dashboard import LOCAL_MODE_REPLY, DashboardClient, LocalModeError
 from drivers.ur_supervisor import DashboardSupervisor, Policy
 
@@ -81,28 +80,11 @@ class LocalRobot(RobotDriver):
         self.supervisor = (DashboardSupervisor(LocalDashboard(dashboard), Policy(program),
                                                self, clock) if dashboard else None)
 
-    async def start(self) -> None:
-        await self.scan()
-
-    async def scan(self) -> RobotState:
-        """One Dashboard round (which stop, is the program PLAYING), then the handshake."""
-        sup = self.supervisor
-        if sup is not None:
-            s = self.state
-            if s.connected:
-                sup.note_protective_stop(s.protective_stop)
-                if s.emergency_stop:
-                    sup.note_emergency_stop()
-            await sup.check()
-        return await super().scan()
-
-    def _extra_faults(self, stopped: bool) -> tuple[str, ...]:
-        return self.supervisor.faults if self.supervisor else ()
-
-    def _fault_kind(self, from_registers: FaultKind) -> FaultKind:
-        if from_registers != "not_ready" or self.supervisor is None:
-            return from_registers  # a stop flag in the registers is certain
-        return self.supervisor.kind() or from_registers
+    async def _before_scan(self) -> None:
+        """One Dashboard round (which stop, is the program PLAYING) before the handshake."""
+        if self.supervisor is not None:
+            self._note_stops(self.state)
+            await self.supervisor.check()
 
     async def _open(self) -> None:
         if not self.link_up:

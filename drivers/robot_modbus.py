@@ -23,7 +23,7 @@ from pymodbus.client import AsyncModbusTcpClient
 from pymodbus.exceptions import ModbusException
 
 from drivers.robot import LinkError, RobotDriver
-from drivers.robot_events import FaultKind, RobotState
+from drivers.robot_events import RobotState
 from drivers.ur_dashboard import DashboardClient
 from drivers.ur_supervisor import DashboardSupervisor, Policy
 
@@ -86,16 +86,15 @@ class ModbusRobot(RobotDriver):
         """The Dashboard's reasons the robot cannot work (program, stop, Local mode, …)."""
         return self.supervisor.faults if self.supervisor else ()
 
-    async def start(self) -> None:
+    async def _before_start(self) -> None:
         """Start-up: the Dashboard supervisor's first round (Remote Control, the program
-        PLAYING — played if the cell allows), waited for a bounded time, then the first
-        Modbus scan. Never hangs on a dead robot: the scan goes on reconnecting."""
+        PLAYING — played if the cell allows), waited for a bounded time; then the first
+        Modbus scan (`start`). Never hangs on a dead robot: the scan goes on reconnecting."""
         sup = self.supervisor
         if sup is not None:
             self._supervise()
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(sup.first_round.wait(), START_WAIT_S)
-        await self.scan()
 
     def _supervise(self) -> None:
         if self.supervisor is not None and (self._supervising is None
@@ -109,32 +108,19 @@ class ModbusRobot(RobotDriver):
         await self.supervisor.check()
         return not self.supervisor.faults
 
-    def _extra_faults(self, stopped: bool) -> tuple[str, ...]:
-        return self.program_faults
-
-    def _fault_kind(self, from_registers: FaultKind) -> FaultKind:
-        if from_registers != "not_ready" or self.supervisor is None:
-            return from_registers  # a stop flag in the registers is certain
-        return self.supervisor.kind() or from_registers
-
-    async def scan(self) -> RobotState:
-        """The handshake scan; a change of the robot's state wakes the Dashboard supervisor,
-        which runs in the background (a slow Dashboard never holds up the scan)."""
-        state = await super().scan()
+    def _after_scan(self, state: RobotState) -> None:
+        """A change of the robot's state wakes the Dashboard supervisor, which runs in the
+        background (a slow Dashboard never holds up the scan)."""
         sup = self.supervisor
         if sup is None:
-            return state
+            return
         self._supervise()
-        if state.connected:
-            sup.note_protective_stop(state.protective_stop)
-            if state.emergency_stop:
-                sup.note_emergency_stop()
+        self._note_stops(state)
         seen = (state.connected, state.mode, state.protective_stop, state.emergency_stop,
                 self.program_alive, bool(state.faults))
         if seen != self._seen:
             self._seen = seen
             sup.wake()
-        return state
 
     async def _after_connect(self) -> None:
         if self.supervisor is not None:

@@ -9,9 +9,10 @@ All registers are unsigned 16-bit; signed values (the six TCP pose values) are t
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import IntEnum
-from typing import Literal
+from typing import Any, Literal
 
 Writer = Literal["pc", "robot", "urcontrol"]
 
@@ -198,3 +199,19 @@ def later_seq(a: int, b: int) -> int:
 def seq_after(cmd_seq: int, ack_seq: int) -> int:
     """The PC's next CMD_SEQ: ahead of both numbers the robot holds (§7.1)."""
     return next_seq(later_seq(cmd_seq, ack_seq))
+
+
+# The home move (one owner: the controller, the in-process world and the simulated robot all
+# read `[robot] home_program` / `home_time` through these)
+HOME_PROGRAM = 99  # CMD_PROGRAM of a HOME command unless `[robot] home_program` says
+HOME_TIME_S = 5.0  # the home move's nominal duration unless `[robot] home_time` says
+
+
+def home_program(robot: Mapping[str, Any] | None) -> int:
+    """The home program number of a cell file's raw `[robot]` table."""
+    return int((robot or {}).get("home_program", HOME_PROGRAM))
+
+
+def home_time(robot: Mapping[str, Any] | None) -> float:
+    """The home move's nominal seconds of a cell file's raw `[robot]` table."""
+    return float((robot or {}).get("home_time", HOME_TIME_S))

@@ -94,8 +94,8 @@ class RobotProgram(UrStates):
         self.torn_writes = torn_writes
         self.log_path = Path(log_path) if log_path else None
         robot = dict(cell.robot or {})
-        self.home_program = int(robot.get("home_program", 99))
-        self.home_time = float(robot.get("home_time", 5.0))
+        self.home_program = ur.home_program(robot)
+        self.home_time = ur.home_time(robot)
         # a task without a program number runs as its task number (the cell file's rule)
         self.programs = {t.robot.program or t.number: t.name for t in cell.tasks.values()
                          if t.robot.able}

@@ -126,19 +126,19 @@ def session(quick: bool, cache: bool = True) -> dict[str, Any]:
         return _cache[quick]
     from cellctl.runtime.service.controller import Controller
     from cellctl.runtime.service.journal import Journal
-    from cellctl.runtime.sim.buscell import _Proc
+    from cellctl.runtime.sim.buscell import SimProcess
 
     n = 6 if quick else 20
     tmp = tempfile.TemporaryDirectory(prefix="cellctl-bench-bus-")
     d = Path(tmp.name)
     base = d / "cell.toml"
     base.write_text(_cell_text(n), encoding="utf-8")
-    procs: list[_Proc] = []
+    procs: list[SimProcess] = []
     try:
-        hub = _Proc(["sim-bus", "--port", "0"], d)
+        hub = SimProcess(["sim-bus", "--port", "0"], d)
         procs.append(hub)
-        robot = _Proc(["sim-robot", "--cell", str(base), "--port", "0", "--dashboard-port", "0"],
-                      d)
+        robot = SimProcess(["sim-robot", "--cell", str(base), "--port", "0",
+                            "--dashboard-port", "0"], d)
         procs.append(robot)
         wired = d / "wired.toml"
         wired.write_text(base.read_text() + f"""
@@ -196,7 +196,7 @@ def _operate(ctl: Any, panel: _Panel, n: int, result: dict[str, Any]) -> None:
         return panel.shown() or Display(task=0)
 
     def robot_idle() -> bool:  # the robot free: a delegate is executed at once
-        return (ctl.runner.robot.ready and ctl.poller.driver.inflight is None
+        return (ctl.runner.robot.ready and not ctl.poller.pending.inflight
                 and not ctl.poller.state.busy)
 
     for _ in range(n):

@@ -29,7 +29,7 @@ from cellrun import (  # noqa: E402
 )
 from wired import wired_cell_file  # noqa: E402
 
-from cellctl.runtime.sim.buscell import _Proc, simulators  # noqa: E402
+from cellctl.runtime.sim.buscell import SimProcess, simulators  # noqa: E402
 
 SPEED = 20.0
 pytestmark = pytest.mark.timeout(600)
@@ -83,14 +83,14 @@ class HeartbeatListener:
         self._t.join(5)
 
 
-def _restart(proc: _Proc, port_flag: str, port: int, log_dir: Path) -> _Proc:
+def _restart(proc: SimProcess, port_flag: str, port: int, log_dir: Path) -> SimProcess:
     args = list(proc.args)
     i = args.index(port_flag)
     args[i + 1] = str(port)
     if "--dashboard-port" in args:
         j = args.index("--dashboard-port")
         args[j + 1] = str(proc.info["dashboard_port"])
-    return _Proc(args, log_dir)
+    return SimProcess(args, log_dir)
 
 
 def _scenario(tmp: Path, extra: str = "") -> Path:
@@ -169,7 +169,7 @@ def test_panel_lost_and_back_pauses_at_the_level_boundary(tmp_path: Path) -> Non
         panel.p.kill()
         panel.p.wait(5)
         time.sleep(2.5)  # > heartbeat_timeout_ms: the controller has noticed
-        return {"procs": [_Proc(list(panel.args), tmp)]}
+        return {"procs": [SimProcess(list(panel.args), tmp)]}
 
     result = _shift(tmp_path, _scenario(tmp_path), during)
     recs = result["_records"]

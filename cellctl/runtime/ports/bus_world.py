@@ -15,6 +15,7 @@ the simulators of sim_bus or the real cell — this module cannot tell.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from typing import Any
 
@@ -25,7 +26,7 @@ from cellctl.core.scheduler.execution import Message
 from cellctl.runtime.faces.screen import ScreenPress
 from cellctl.runtime.ports.events import PanelHealth, RobotStatus
 from cellctl.runtime.ports.robot_map import RobotTrack, robot_op, robot_status
-from cellctl.runtime.ports.robot_poller import CommandWritten, RobotPoller
+from cellctl.runtime.ports.robot_poller import RobotPoller
 from cellctl.runtime.scan.image import Health, OutputImage
 from drivers import ur_registers as ur
 from drivers.panel import ButtonPress, PanelDriver
@@ -38,6 +39,8 @@ from drivers.panel_events import (
     PanelLost,
     PanelOnline,
 )
+from drivers.robot_events import CommandWritten
+from drivers.robot_ops import Abort, Execute, Withdraw
 from drivers.wrist_stream import WristStream
 from statecharts.commands import Answered, RobotCommand, ShowTask
 
@@ -58,7 +61,7 @@ class BusWorld:
         self.wrists = wrists
         self.monitor = monitor if wrists is not None and hasattr(monitor, "feed") else None
         self.by_number = {t.number: t.name for t in cell.tasks.values()}
-        self.home_program = int((cell.robot or {}).get("home_program", 99))
+        self.home_program = ur.home_program(cell.robot)
         self.position = 0  # the job's position in the shift, from 1 (CMD_JOB, display)
         self.level: int | None = None
         self.track = RobotTrack()  # the execute in flight, its abort, a task reported lost
@@ -274,16 +277,16 @@ class BusWorld:
         op = robot_op(c, self.cell, self.track, self.position, self.home_program)
         if op is None:
             return
-        if op[0] == "execute" and c.task in self._adopted:
+        if isinstance(op, Execute) and c.task in self._adopted:
             self._adopted.discard(c.task)
             _log.info("robot task adopted, not written again", task=c.task, agent="robot",
                       level=level_number(self.level))
             return
-        seq = self._choose_seq()
-        op = (*op, seq)
+        op = dataclasses.replace(op, seq=self._choose_seq())
         self.records.append({"kind": "robot_command", "t": self._now, "code": c.code,
                              "task": c.task, "level": level_number(self.level),
-                             "seq": seq, "program": op[1] if op[0] != "abort" else None,
+                             "seq": op.seq,
+                             "program": None if isinstance(op, Abort) else op.program,
                              "job": self.position})
         self._io.append(lambda: self.robot.submit([op]))
 
@@ -299,7 +302,7 @@ class BusWorld:
 
     def withdraw(self, reason: str) -> None:
         """The cell faulted: a command not yet taken must never start (DESIGN §7.1)."""
-        self.robot.submit([("withdraw", reason)])
+        self.robot.submit([Withdraw(reason)])
 
     def _robot_event(self, e: Any, state: Any) -> None:
         if isinstance(e, CommandWritten):

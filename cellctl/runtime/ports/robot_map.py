@@ -14,6 +14,7 @@ from typing import Any
 
 from cellctl import logs
 from cellctl.core.levels import level_number
+from cellctl.core.model import Cell
 from cellctl.runtime.ports.events import (
     EmergencyStop,
     ProtectiveStop,
@@ -37,6 +38,8 @@ from drivers.robot_events import (
     RobotFaultCleared,
     RobotState,
 )
+from drivers.robot_ops import Abort, Execute, Home
+from statecharts.commands import RobotCommand
 
 _log = logs.get_logger("cellctl.runtime.ports.robot_map")
 
@@ -128,18 +131,18 @@ def _lost(track: RobotTrack, task: str | None, reason: str, cleared: bool, now: 
         emit(RobotCleared(now))
 
 
-def robot_op(c: Any, cell: Any, track: RobotTrack, position: int,
-             home_program: int) -> tuple[Any, ...] | None:
-    """The driver operation for the robot chart's command (`statecharts.commands.
-    RobotCommand`): ("execute", program, job) | ("home", program, job) | ("abort", job)."""
+def robot_op(c: RobotCommand, cell: Cell, track: RobotTrack, position: int,
+             home_program: int) -> Execute | Home | Abort | None:
+    """The driver operation for the robot chart's command: the task's program (or number),
+    the home program, or an abort — for the job at `position` in the shift (CMD_JOB)."""
     if c.code == "execute" and c.task is not None:
         track.task, track.abort_sent, track.lost = c.task, False, None
         task = cell.tasks[c.task]
-        return ("execute", task.robot.program or task.number, position)
+        return Execute(task.robot.program or task.number, position)
     if c.code == "home":
         track.task = None
-        return ("home", home_program, position)
+        return Home(home_program, position)
     if c.code == "abort":
         track.abort_sent = True
-        return ("abort", position)
+        return Abort(position)
     return None

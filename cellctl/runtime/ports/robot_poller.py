@@ -5,7 +5,7 @@ queue; the poller wakes at once, so a command reaches the wire within the scan t
 it) and reads `take()` — the latest state image and the events since the last scan. The
 poller runs the driver's own asyncio handshake scan at a fixed rate on its own event loop, so
 a connect attempt, a Modbus timeout or a slow Dashboard delays only this thread. What the
-driver wrote is reported back (`CommandWritten`, with its CMD_SEQ) for the journal.
+driver wrote comes back among its events (`CommandWritten`, with its CMD_SEQ) for the journal.
 """
 
 from __future__ import annotations
@@ -16,32 +16,18 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 from cellctl import logs
 from drivers.robot import RobotDriver
-from drivers.robot_events import RobotState
+from drivers.robot_events import CommandWritten, Pending, RobotEvent, RobotState
+from drivers.robot_ops import RobotOp
 
 POLL_PERIOD_S = 0.02  # the script polls every 20 ms: nothing new comes faster
 RESTART_FIRST_S = 0.1
 RESTART_MAX_S = 5.0
 START_TIMEOUT_S = 10.0
 _log = logs.get_logger("cellctl.runtime.ports.robot_poller", agent="robot")
-
-
-@dataclass(frozen=True)
-class CommandWritten:
-    """The driver wrote a command (CMD_SEQ `seq`): the journal notes the sequence number."""
-
-    seq: int
-    code: int
-    program: int
-    job: int
-
-
-Op = tuple[Any, ...]  # ("execute", program, job[, seq]) | ("home", program, job[, seq])
-#                       | ("abort", job[, seq]) | ("withdraw", reason)
 
 
 class RobotPoller:
@@ -52,15 +38,15 @@ class RobotPoller:
         self.driver = driver
         self.period_s = period_s
         self.before_start = before_start  # an async hook run on the poller's loop (resume)
-        self._ops: deque[Op] = deque()
-        self._events: deque[Any] = deque()
+        self._ops: deque[RobotOp] = deque()
+        self._events: deque[RobotEvent] = deque()
         self._state = RobotState(faults=("robot poller not started",))
+        self._pending = Pending()
         self._lock = threading.Lock()
         self._loop: asyncio.AbstractEventLoop | None = None
         self._wake: asyncio.Event | None = None
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self._written: Any = None  # the last command reported written (held: no id reuse)
         self._beats = 0  # the scan's beats: the driver writes them to PC_HEARTBEAT (138)
         driver.pc_beat = lambda: self._beats
         # (CMD_SEQ, monotonic time) of the last writes, for the bench's press -> command figure
@@ -72,11 +58,14 @@ class RobotPoller:
         self.faults_caught = 0
 
     # the scan's side --------------------------------------------------------------------
-    def submit(self, ops: list[Op]) -> None:
+    def submit(self, ops: list[RobotOp]) -> None:
         if not ops:
             return
         with self._lock:
             self._ops.extend(ops)
+        self._wakeup()
+
+    def _wakeup(self) -> None:
         loop, wake = self._loop, self._wake
         if loop is not None and wake is not None:
             with contextlib.suppress(RuntimeError):  # the loop closed on the way out
@@ -87,7 +76,7 @@ class RobotPoller:
         robot's watchdog sees PC_HEARTBEAT move (DESIGN §7.1)."""
         self._beats += 1
 
-    def take(self) -> tuple[RobotState, list[Any]]:
+    def take(self) -> tuple[RobotState, list[RobotEvent]]:
         with self._lock:
             events = list(self._events)
             self._events.clear()
@@ -97,6 +86,12 @@ class RobotPoller:
     def state(self) -> RobotState:
         with self._lock:
             return self._state
+
+    @property
+    def pending(self) -> Pending:
+        """The driver's handshake as last published (`RobotDriver.pending`, read-only)."""
+        with self._lock:
+            return self._pending
 
     @property
     def alive(self) -> bool:
@@ -114,7 +109,7 @@ class RobotPoller:
 
     def stop(self, timeout: float = 5.0) -> None:
         self._stop.set()
-        self.submit([("noop",)])
+        self._wakeup()
         if self._thread is not None:
             self._thread.join(timeout)
 
@@ -189,23 +184,15 @@ class RobotPoller:
         with self._lock:
             ops, self._ops = list(self._ops), deque()
         for op in ops:
-            name = op[0]
-            if name in ("execute", "home"):
-                getattr(self.driver, name)(op[1], op[2], *op[3:4])
-            elif name == "abort":
-                self.driver.abort(op[1], *op[2:3])
-            elif name == "withdraw" and hasattr(self.driver, "withdraw"):
-                self.driver.withdraw(op[1])
+            self.driver.apply(op)
 
     def _publish(self) -> None:
         events = self.driver.drain_events()
-        cmd = self.driver.inflight
-        if cmd is not None and cmd.written and cmd.seq is not None \
-                and cmd is not self._written:
-            self._written = cmd
-            self.written_log.append((cmd.seq, time.monotonic()))
-            events.append(CommandWritten(cmd.seq, int(cmd.code), cmd.program, cmd.job))
+        for e in events:
+            if isinstance(e, CommandWritten):
+                self.written_log.append((e.seq, time.monotonic()))
         with self._lock:
             self._state = self.driver.state
+            self._pending = self.driver.pending
             self._events.extend(events)
             self.published_at = time.monotonic()

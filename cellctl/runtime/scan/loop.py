@@ -42,6 +42,7 @@ from cellctl.runtime.scan.clock import Clock
 from cellctl.runtime.scan.image import Health, InputImage, OutputImage, ScanSnapshot
 from cellctl.runtime.scan.timers import ScanTimers
 from cellctl.runtime.service.planning import InlinePlanning, Planning
+from drivers import ur_registers as ur
 from statecharts.base import ChartError
 from statecharts.cell import CellChart
 from statecharts.commands import (
@@ -133,7 +134,7 @@ class ScanRunner:
         robot = cell.robot or {}
         self.timeout_factor = float(robot.get("timeout_factor", 2.0))
         self.timeout_margin = float(robot.get("timeout_margin_s", 5.0))
-        self.home_time = float(robot.get("home_time", 5.0))
+        self.home_time = ur.home_time(robot)
         self._started: dict[Agent, tuple[str, float]] = {}
         self._carry: list[Any] = []
         self._pending_out: list[Any] = []

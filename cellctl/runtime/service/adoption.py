@@ -1,56 +1,40 @@
-"""Crash resume at the robot: adopt the journal's last command only when the robot holds
-exactly it (DESIGN §8).
+"""Crash resume at the robot: the journal's last command handed to the driver's public
+`reconcile` (DESIGN §8).
 
-The journal has each robot command with its CMD_SEQ before it is written; after a restart
-the command registers are read once, before the poller's scans. CMD_SEQ, CMD_CODE and
-CMD_PROGRAM all as journaled: the command is ours, followed as in flight and never written
-again. Anything else — a number an earlier shift, a foreign client or a torn withdrawal left
-there — is not ours: the chart's execute writes the task anew with a new seq.
+The journal has each robot command with its CMD_SEQ before it is written; the driver reads
+the command registers once, before its scans, and adopts the command only when the robot
+holds exactly it (CMD_SEQ, CMD_CODE and CMD_PROGRAM as journaled). This side knows the cell
+file (which program the task runs) and the journal (which seq, which job position); the
+registers are the driver's business.
 """
 
 from __future__ import annotations
 
-import asyncio
 from collections.abc import Callable
-from typing import Any
 
 from cellctl import logs
 from cellctl.core.model import Cell
-from drivers import ur_registers as ur
-from drivers.robot_events import Handshake
+from cellctl.runtime.service.resume import RobotIntent
+from drivers.robot import RobotDriver
+from drivers.robot_events import Reconciled
 
 _log = logs.get_logger("cellctl.runtime.service.adoption", agent="robot")
 
 
-async def read_command_registers(driver: Any, stopping: Callable[[], bool]) -> list[int] | None:
-    """128..137 as the robot holds them, retried until read (None: the poller stops)."""
-    while not stopping():
-        try:
-            return list(await driver.readback())
-        except Exception as e:  # noqa: BLE001 - unreachable: try again
-            _log.info("robot readback failed, retrying", reason=str(e), agent="robot")
-            await asyncio.sleep(0.5)
-    return None
+def intent_program(cell: Cell, intent: RobotIntent) -> int:
+    """The program number the journaled execute asked for."""
+    task = cell.tasks[intent.task or ""]
+    return int(intent.program or task.robot.program or task.number)
 
 
-def adoption(cell: Cell, intent: Any, regs: list[int],
-             position: int) -> tuple[Handshake | None, bool]:
-    """The command to adopt (None: not ours) and whether it finished while down."""
-    held = {name: regs[addr - ur.CMD_SEQ] for name, addr in (
-        ("cmd_seq", ur.CMD_SEQ), ("code", ur.CMD_CODE), ("program", ur.CMD_PROGRAM),
-        ("ack_seq", ur.ACK_SEQ), ("status", ur.STATUS),
-        ("status_program", ur.STATUS_PROGRAM))}
-    task = cell.tasks[intent.task]
-    program = intent.program or task.robot.program or task.number
-    ours = (intent.seq is not None and held["cmd_seq"] == intent.seq
-            and held["code"] == int(ur.Command.EXECUTE) and held["program"] == program)
-    _log.info("robot command of the resumed shift", task=intent.task, seq=intent.seq,
-              ours=ours, agent="robot", **held)
-    if not ours:
-        return None, False
-    taken = held["ack_seq"] == intent.seq
-    # a STATUS speaks of our task only for our STATUS_PROGRAM
-    finished = (taken and held["status_program"] == program
-                and held["status"] not in (int(ur.Status.IDLE), int(ur.Status.BUSY)))
-    return Handshake(ur.Command.EXECUTE, program, position, seq=intent.seq, written=True,
-                     taken=taken), finished
+async def reconcile_intent(driver: RobotDriver, cell: Cell, intent: RobotIntent | None,
+                           position: int, stopping: Callable[[], bool]) -> Reconciled | None:
+    """The resumed shift's last execute against the robot (None: nothing to reconcile, or
+    asked to stop first)."""
+    if intent is None or intent.code != "execute" or intent.task is None:
+        return None
+    r = await driver.reconcile(intent.seq, intent_program(cell, intent), position, stopping)
+    if r is not None:
+        _log.info("robot command of the resumed shift reconciled", task=intent.task,
+                  seq=intent.seq, ours=r.ours, taken=r.taken, finished=r.finished)
+    return r

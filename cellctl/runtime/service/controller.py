@@ -31,7 +31,7 @@ from cellctl.runtime.ports.robot_poller import RobotPoller
 from cellctl.runtime.scan.clock import AcceleratedClock
 from cellctl.runtime.scan.image import OutputImage, snapshot_json
 from cellctl.runtime.scan.loop import ScanRunner
-from cellctl.runtime.service.adoption import adoption, read_command_registers
+from cellctl.runtime.service.adoption import reconcile_intent
 from cellctl.runtime.service.downtime import Downtime, boot_id, downtime
 from cellctl.runtime.service.journal import Journal
 from cellctl.runtime.service.journal_writer import JournalWriter
@@ -207,17 +207,13 @@ class Controller:
         the journal's last command — never a number an earlier shift, a foreign client or
         a torn withdrawal left there (DESIGN §8)."""
         intent = self.resume.robot if self.resume is not None else None
+        position = (self.resume.position + 1) if self.resume else 1
         try:
-            if intent is None or intent.code != "execute" or intent.task is None:
-                return
-            regs = await read_command_registers(driver, lambda: self.poller.stopping)
-            if regs is None:
-                return
-            position = (self.resume.position + 1) if self.resume else 1
-            cmd, self._finished_down = adoption(self.cell, intent, regs, position)
-            if cmd is not None:  # else it never reached the robot: the chart writes it anew
-                driver.adopt(cmd)
-                self._adopt = intent.task
+            r = await reconcile_intent(driver, self.cell, intent, position,
+                                       lambda: self.poller.stopping)
+            if r is not None and r.ours and intent is not None:  # else it never reached
+                self._adopt = intent.task  # the robot: the chart writes it anew
+                self._finished_down = r.finished
         finally:
             self._reconciled.set()
 

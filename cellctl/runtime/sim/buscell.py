@@ -39,7 +39,7 @@ class BusCellError(RuntimeError):
     """A simulator did not start, or the controller could not reach it."""
 
 
-class _Proc:
+class SimProcess:
     """A `cellctl` simulator process that has printed its ready line."""
 
     def __init__(self, args: list[str], log_dir: Path) -> None:
@@ -92,16 +92,16 @@ def simulators(cell_path: Path, scenario_path: Path | None, speed: float,
     robot plays the program on the pendant after a stop, which only Local mode allows."""
     if local_mode:
         robot_args = ("--local-mode", *robot_args)
-    procs: list[_Proc] = []
+    procs: list[SimProcess] = []
     scen = ["--scenario", str(scenario_path)] if scenario_path else []
     try:
-        hub = _Proc(["sim-bus", "--port", "0"], log_dir)
+        hub = SimProcess(["sim-bus", "--port", "0"], log_dir)
         procs.append(hub)
-        robot = _Proc(["sim-robot", "--cell", str(cell_path), "--port", "0",
+        robot = SimProcess(["sim-robot", "--cell", str(cell_path), "--port", "0",
                        "--dashboard-port", "0", "--speed", f"{speed:g}", *scen,
                        *robot_args], log_dir)
         procs.append(robot)
-        panel = _Proc(["sim-panel", "--cell", str(cell_path), "--speed", f"{speed:g}",
+        panel = SimProcess(["sim-panel", "--cell", str(cell_path), "--speed", f"{speed:g}",
                        "--interface", "socketcand", "--host", "127.0.0.1",
                        "--port", str(hub.info["port"]), "--channel", "can0", *scen,
                        *panel_args], log_dir)

@@ -34,8 +34,10 @@ from cellctl.core.scenario import Scenario, ScenarioEvent
 from cellctl.core.scheduler.execution import Message
 from cellctl.runtime.ports.events import RobotStatus
 from cellctl.runtime.ports.robot_map import RobotTrack, robot_op, robot_status
+from drivers import ur_registers as ur
 from drivers.robot_events import CommandFinished
 from drivers.robot_local import LocalRobot, run_sync
+from drivers.robot_ops import RobotOp
 from sim_bus.human_motion import MotionTrace, Template, execute, make_template
 from sim_bus.ur_dashboard_server import DEFAULT_PROGRAM, DashboardServer
 from sim_bus.ur_program import RobotProgram
@@ -61,7 +63,6 @@ class SimWorld:
         self.cell = cell
         self.scenario = scenario
         self.rng = random.Random(scenario.seed)
-        self.home_time = float((cell.robot or {}).get("home_time", 5.0))
         self._queue: list[tuple[float, int, Callable[[], None]]] = []
         self._seq = 0
         self._now = 0.0
@@ -83,7 +84,7 @@ class SimWorld:
         # behind the real driver over an in-process link, on the world's virtual clock; the
         # world fires the scenario's robot events into it (the model gets none of its own)
         robot = dict(cell.robot or {})
-        self.home_program = int(robot.get("home_program", 99))
+        self.home_program = ur.home_program(robot)
         self.position = 0  # the job's position in the shift, from 1 (CMD_JOB)
         self.program = RobotProgram(cell, dataclasses.replace(scenario, events=()),
                                     clock=self._clock, poll_s=0.0)  # takes at once
@@ -239,23 +240,17 @@ class SimWorld:
     def _robot_waits(self) -> bool:
         """The handshake needs another scan (a command to write or to see taken, a fault
         about to clear); else the robot changes only when the model does."""
-        d = self.driver
-        cmd = d.inflight
-        return (d.queued is not None or d.withdrawing or (cmd is not None and not cmd.taken)
-                or (self.program.running and not d.state.ok))
+        return self.driver.pending.settling or (self.program.running
+                                                 and not self.driver.state.ok)
 
     def withdraw(self, reason: str) -> None:
         """The cell faulted: a command not yet taken must never start (DESIGN §7.1)."""
         self.driver.withdraw(reason)
         self._robot_scan()
 
-    def _apply(self, op: tuple[Any, ...] | None) -> None:
-        if op is None:
-            return
-        if op[0] == "abort":
-            self.driver.abort(op[1])
-        else:
-            getattr(self.driver, op[0])(op[1], op[2])
+    def _apply(self, op: RobotOp | None) -> None:
+        if op is not None:
+            self.driver.apply(op)
 
     # the output image -------------------------------------------------------------------
     def write(self, image: Any) -> None:
