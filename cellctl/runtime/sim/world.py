@@ -10,13 +10,16 @@ of sim_bus (one perturbed execution of the task's template, lasting the real dur
 the OE-DTW monitor to follow. It knows nothing of the scheduler — it only does what it is
 shown and told.
 
-Its robot is not modelled here: it is the one simulated UR10e of sim_bus (the program model
-the Modbus server serves: PLAYING/PAUSED/STOPPED, stops, the person at the pendant) behind the
-real driver (`drivers.robot_local.LocalRobot`) on this world's virtual clock, so `cellctl sim`
-runs the handshake of DESIGN §7.1 — write order, readiness, withdrawal, fault kinds — and the
-driver's events reach the charts through the bus world's mapping (`robot_world`). The world
-fires the scenario's robot events into the model; `next_event` asks the model when it next
-changes, so virtual time still skips the scans in which nothing can happen.
+It is the scan's one world (`ports.cell_ports.CellPorts`) with in-process back-ends: its
+robot port runs the one simulated UR10e of sim_bus (the program model the Modbus server
+serves: PLAYING/PAUSED/STOPPED, stops, the person at the pendant) behind the real driver
+(`drivers.robot_local.LocalRobot`) on this world's virtual clock
+(`ports.robot_backends.InProcessRobot`), so `cellctl sim` runs the handshake of DESIGN §7.1
+— write order, readiness, withdrawal, fault kinds — and the driver's events reach the charts
+through the same robot port as on the buses. Its panel port's back-end gives the scenario's
+presses (`ScenarioPanel`). The world fires the scenario's robot events into the model;
+`next_event` asks the ports and the model when they next change, so virtual time still
+skips the scans in which nothing can happen.
 """
 
 from __future__ import annotations
@@ -26,22 +29,20 @@ import heapq
 import random
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
 from cellctl import logs
 from cellctl.core.model import Agent, Cell
 from cellctl.core.scenario import Scenario, ScenarioEvent
 from cellctl.core.scheduler.execution import Message
-from cellctl.runtime.ports.events import RobotStatus
-from cellctl.runtime.ports.robot_map import RobotTrack, robot_op, robot_status
-from drivers import ur_registers as ur
-from drivers.robot_events import CommandFinished
-from drivers.robot_local import LocalRobot, run_sync
-from drivers.robot_ops import RobotOp
+from cellctl.runtime.ports.cell_ports import CellPorts
+from cellctl.runtime.ports.panel_port import IO, PanelBackend, PanelEvent, PanelPort
+from cellctl.runtime.ports.robot_backends import InProcessRobot
+from cellctl.runtime.ports.robot_port import RobotPort
+from drivers.robot_local import LocalRobot
 from sim_bus.human_motion import MotionTrace, Template, execute, make_template
 from sim_bus.ur_dashboard_server import DEFAULT_PROGRAM, DashboardServer
 from sim_bus.ur_program import RobotProgram
-from statecharts.commands import RobotCommand, ShowTask
+from statecharts.commands import ShowTask
 
 _log = logs.get_logger("cellctl.runtime.sim.world")
 
@@ -56,17 +57,37 @@ class HumanMotion:
     execution: MotionTrace
 
 
-class SimWorld:
-    """The simulated human, robot and scenario triggers of one shift."""
+class ScenarioPanel(PanelBackend):
+    """The panel port's in-process back-end for now: the simulated human's presses as the
+    panel port gives them (`Message`), and the human's task shown to the simulated human."""
+
+    def __init__(self, show: Callable[[ShowTask], None]) -> None:
+        self._show = show
+        self._presses: list[Message] = []
+
+    def press(self, message: Message) -> None:
+        self._presses.append(message)
+
+    def poll(self, now: float) -> list[PanelEvent]:
+        out, self._presses = self._presses, []
+        return list(out)
+
+    def show_task(self, cmd: ShowTask) -> IO | None:
+        return lambda: self._show(cmd)
+
+    def next_event(self) -> float | None:
+        return self._presses[0].time if self._presses else None
+
+
+class SimWorld(CellPorts):
+    """The simulated human, robot and scenario triggers of one shift, behind the ports."""
 
     def __init__(self, cell: Cell, scenario: Scenario) -> None:
-        self.cell = cell
         self.scenario = scenario
         self.rng = random.Random(scenario.seed)
         self._queue: list[tuple[float, int, Callable[[], None]]] = []
         self._seq = 0
         self._now = 0.0
-        self._out: list[Message | RobotStatus] = []
         self.job: str | None = None
         self.t0 = 0.0
         self._seen_jobs: set[str] = set()
@@ -84,8 +105,6 @@ class SimWorld:
         # behind the real driver over an in-process link, on the world's virtual clock; the
         # world fires the scenario's robot events into it (the model gets none of its own)
         robot = dict(cell.robot or {})
-        self.home_program = ur.home_program(robot)
-        self.position = 0  # the job's position in the shift, from 1 (CMD_JOB)
         self.program = RobotProgram(cell, dataclasses.replace(scenario, events=()),
                                     clock=self._clock, poll_s=0.0)  # takes at once
         self.program.listener = self._robot_news
@@ -94,8 +113,10 @@ class SimWorld:
             local_mode=True)
         self.driver = LocalRobot(self.program, self.dashboard.answer,
                                  program=robot.get("program"), clock=self._clock)
-        self.track = RobotTrack()
-        self.records: list[dict[str, Any]] = []  # what the wires said (as the bus world's)
+        backend = InProcessRobot(self.driver, self._clock, lambda: self.program.status_at,
+                                 lambda: self.program.running, self.program.next_change)
+        self.human_panel = ScenarioPanel(self._show)
+        super().__init__(cell, RobotPort(cell, backend), PanelPort(self.human_panel))
 
     def _clock(self) -> float:
         return self._now
@@ -105,39 +126,30 @@ class SimWorld:
         self._seq += 1
         heapq.heappush(self._queue, (t, self._seq, fn))
 
-    def next_event(self) -> float | None:
-        """When the next input can appear (now, if a write already produced one): the
-        human's next event, the robot model's next change, or the next scan while the
-        handshake is under way."""
-        if self._out:
-            return self._out[0].time
-        times = [self._queue[0][0]] if self._queue else []
-        if (change := self.program.next_change()) is not None:
-            times.append(change)
-        if self._robot_waits():
-            times.append(self._now)
-        return min(times) if times else None
+    def _next_own(self) -> float | None:
+        """The simulated human's (and the scenario's) next event."""
+        return self._queue[0][0] if self._queue else None
 
-    def read(self, now: float) -> list[Message | RobotStatus]:
-        """Everything that happened up to `now`, in time order (the input image's events)."""
+    def _advance(self, now: float) -> None:
+        """Everything that happens up to `now`, in time order."""
         while self._queue and self._queue[0][0] <= now + 1e-9:
             t, _, fn = heapq.heappop(self._queue)
             self._now = t
             fn()
         self._now = now
-        self._robot_scan()
-        out, self._out = self._out, []
-        return out
+
+    def _set_time(self, now: float) -> None:
+        self._now = now
 
     def _press(self, message: str, task: str | None) -> None:
         """The simulated human presses a button: the press as the panel port gives it."""
-        self._out.append(Message(Agent.HUMAN, message, task, self._now))
+        self.human_panel.press(Message(Agent.HUMAN, message, task, self._now))
 
     # jobs and scenario triggers ---------------------------------------------------------
     def start_job(self, job: str, t0: float) -> None:
         """CMD_JOB: the scenario's events of this job's first occurrence become live."""
+        super().start_job(job, t0)
         self.job, self.t0 = job, t0
-        self.position += 1
         self._serial += 1
         first = job not in self._seen_jobs
         self._seen_jobs.add(job)
@@ -224,47 +236,3 @@ class SimWorld:
         if task is not None:
             at = self.program.status_at  # the exact moment (a step may see it later)
             self._trigger("on_start" if what == "started" else "after_done", task, at)
-
-    def _robot_scan(self) -> None:
-        """One scan of the driver's handshake at the world's time, run to its end at once;
-        its events become the robot chart's inputs through the mapping the bus world uses."""
-        run_sync(self.driver.scan())
-        state = self.driver.state
-        for e in self.driver.drain_events():
-            # a task's end at the moment the model ended it, as the old world had it (the
-            # scan that sees it may come later on a coarse scan period)
-            t = min(self._now, self.program.status_at) if isinstance(e, CommandFinished) \
-                else self._now
-            self._out += robot_status(e, state, self.track, t, self.records)
-
-    def _robot_waits(self) -> bool:
-        """The handshake needs another scan (a command to write or to see taken, a fault
-        about to clear); else the robot changes only when the model does."""
-        return self.driver.pending.settling or (self.program.running
-                                                 and not self.driver.state.ok)
-
-    def withdraw(self, reason: str) -> None:
-        """The cell faulted: a command not yet taken must never start (DESIGN §7.1)."""
-        self.driver.withdraw(reason)
-        self._robot_scan()
-
-    def _apply(self, op: RobotOp | None) -> None:
-        if op is not None:
-            self.driver.apply(op)
-
-    # the output image -------------------------------------------------------------------
-    def write(self, image: Any) -> None:
-        """Apply the controller's output image of a scan; robot commands go on the wire at
-        once (the poller is woken by a submit in the bus world)."""
-        self._now = image.time
-        robot = False
-        for c in image.commands:
-            if isinstance(c, ShowTask):
-                self._show(c)
-            elif isinstance(c, RobotCommand):
-                robot = True
-                self._apply(robot_op(c, self.cell, self.track, self.position,
-                                     self.home_program))
-        if robot:  # written, then read back at once: the model answers in no time
-            self._robot_scan()
-            self._robot_scan()
