@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -25,21 +25,11 @@ from cellctl.core.scheduler import execution as ex_
 from cellctl.core.scheduler.dynamic import ScanInputs
 from cellctl.core.scheduler.reschedule import robot_remaining
 from cellctl.runtime.faces.mes import PlantRequest
-from cellctl.runtime.ports.events import (
-    ROBOT_STATUS,
-    STOPS,
-    EmergencyStop,
-    PanelHealth,
-    ProtectiveStop,
-    RobotAborted,
-    RobotCleared,
-    RobotFailed,
-    RobotFinished,
-    RobotHomed,
-    RobotStatus,
-)
+from cellctl.runtime.ports.events import ROBOT_STATUS, PanelHealth
 from cellctl.runtime.scan.clock import Clock
-from cellctl.runtime.scan.image import Health, InputImage, OutputImage, ScanSnapshot
+from cellctl.runtime.scan.directives import direct
+from cellctl.runtime.scan.image import Health, InputEvent, InputImage, OutputImage, ScanSnapshot
+from cellctl.runtime.scan.inputs import InputReader, StopTime, robot_status
 from cellctl.runtime.scan.timers import ScanTimers
 from cellctl.runtime.service.planning import InlinePlanning, Planning
 from drivers import ur_registers as ur
@@ -49,8 +39,6 @@ from statecharts.commands import (
     Answered,
     CellFault,
     Directive,
-    Finish,
-    Halt,
     JobStarted,
     Notify,
     PlanJob,
@@ -69,13 +57,15 @@ _log = logs.get_logger("cellctl.runtime.scan.loop")
 
 
 class World(Protocol):
-    """The far side of the output and input images (simulated, or the drivers). `read` and
+    """The cell's ports (`ports.cell_ports.CellPorts`, whatever their back-ends). `read` and
     `write` only move values in memory: the wires are served by I/O threads (DESIGN §8)."""
 
-    def read(self, now: float) -> list[Any]: ...
+    def read(self, now: float) -> Sequence[InputEvent]: ...
+    def health(self) -> tuple[Health, Health]: ...
     def write(self, image: OutputImage) -> None: ...
     def next_event(self) -> float | None: ...
     def start_job(self, job: str, t0: float) -> None: ...
+    def withdraw(self, reason: str) -> None: ...
 
 
 SNAPSHOTS = 200  # the last scans kept with their images (journaled on a fault)
@@ -138,8 +128,8 @@ class ScanRunner:
         self._started: dict[Agent, tuple[str, float]] = {}
         self._carry: list[Any] = []
         self._pending_out: list[Any] = []
-        self._stopped_since: float | None = None  # a robot stop holds since then
-        self._stopped_s = 0.0  # seconds the robot's current motion was held by stops
+        self.inputs = InputReader()  # the ports' events, typed, whatever the ports do
+        self.stops = StopTime()  # the robot's time held by stops in its task in hand
         self._input: InputImage | None = None
         self._replies: list[Any] = []
         self.snapshots: deque[ScanSnapshot] = deque(maxlen=SNAPSHOTS)
@@ -228,7 +218,8 @@ class ScanRunner:
                 self.human.press(kind=e.kind, task=e.task, time=e.time, via=e.via)
         for e in events:
             if isinstance(e, ROBOT_STATUS):
-                self._robot_event(e)
+                self.stops.note(e)
+                robot_status(self.robot, self.timers, ROBOT_TIMER, e)
         for e in events:  # the plant's requests, after the cell's own inputs
             if isinstance(e, PlantRequest) and self.desk is not None and e.claim():
                 call = self.desk.handle(e)
@@ -248,37 +239,12 @@ class ScanRunner:
 
     def _freeze(self, now: float) -> InputImage:
         """The input image: everything this scan may look at, read once, then frozen."""
-        events = tuple(self.world.read(now))
+        events = self.inputs.events(self.world, now)
         if self.inbox is not None:
             events += tuple(self.inbox.take())
-        health = getattr(self.world, "health", None)
-        robot, panel = health() if health is not None else (Health(), Health())
+        robot, panel = self.inputs.health(self.world)
         timers = (ROBOT_TIMER,) if self.timers.expired(ROBOT_TIMER, now) else ()
         return InputImage(now, events, self.planning.poll(), robot, panel, timers)
-
-    def _robot_event(self, e: RobotStatus) -> None:
-        if isinstance(e, STOPS) and self._stopped_since is None:
-            self._stopped_since = e.time
-        elif isinstance(e, RobotCleared) and self._stopped_since is not None:
-            self._stopped_s += e.time - self._stopped_since
-            self._stopped_since = None
-        match e:
-            case RobotFailed():
-                self.robot.failed(fault=f"fault code {e.fault}", time=e.time)
-            case ProtectiveStop():
-                self.timers.pause(ROBOT_TIMER, e.time)
-                self.robot.protective_stop(time=e.time)
-            case RobotCleared():
-                self.timers.resume(ROBOT_TIMER, e.time)
-                self.robot.cleared(time=e.time)
-            case EmergencyStop():
-                self.robot.emergency_stop(time=e.time)
-            case RobotFinished():
-                self.robot.finished(time=e.time)
-            case RobotAborted():
-                self.robot.aborted(time=e.time)
-            case RobotHomed():
-                self.robot.homed(time=e.time)
 
     def _inputs(self, now: float, notes: list[ex_.Message]) -> ScanInputs:
         est = None
@@ -292,8 +258,8 @@ class ScanRunner:
         if r is not None and not self.robot.ready:
             task, start = r
             nominal = self.home_time if task == HOME else self.cell.tasks[task].time(Agent.ROBOT)
-            stopped = self._stopped_since is not None or not self.robot.moving
-            rem = robot_remaining(nominal, now - start - self._stopped_s, stopped=stopped)
+            stopped = self.stops.stopped or not self.robot.moving
+            rem = robot_remaining(nominal, now - start - self.stops.held, stopped=stopped)
         self.estimate, self.robot_left = est, rem
         return ScanInputs(messages=tuple(notes), robot_ready=self.robot.ready,
                           human_estimate=est, robot_remaining=rem)
@@ -319,7 +285,7 @@ class ScanRunner:
         if isinstance(c, TaskStarted):
             self._started[c.agent] = (c.task, c.time)
             if c.agent is Agent.ROBOT:
-                self._stopped_s = 0.0  # stop time within this task (its motion is paused)
+                self.stops.held = 0.0  # stop time within this task (its motion is paused)
             if c.agent is Agent.ROBOT and c.task != HOME:
                 nominal = self.cell.tasks[c.task].time(Agent.ROBOT)
                 self.timers.arm(ROBOT_TIMER, c.time,
@@ -379,11 +345,11 @@ class ScanRunner:
             for chart in (self.human, self.robot):
                 chart.job = c.job
         if isinstance(c, Directive):
-            self._directive(c.action)
+            direct(self.human, self.robot, self.cellchart.level, c.action)
             return
         if isinstance(c, ShiftEnded | CellFault) and not self.serve:
             self.finished = True
-        if isinstance(c, CellFault) and hasattr(self.world, "withdraw"):
+        if isinstance(c, CellFault):
             self.world.withdraw(c.reason)
         if isinstance(c, ChartError):
             self.cellchart.fail(reason=str(c))
@@ -417,24 +383,3 @@ class ScanRunner:
             self.robot.abort(why="stop")
         if self.robot.safe:
             self.stopped = True
-
-    def _directive(self, a: Any) -> None:
-        for chart in (self.human, self.robot):
-            chart.level = self.cellchart.level
-        if isinstance(a, ex_.Assign):
-            if a.agent is Agent.HUMAN:
-                self.human.assign(task=a.task, level=a.level)
-            else:
-                self.robot.execute(task=a.task, level=a.level)
-        elif isinstance(a, Finish):
-            self.human.level = a.level
-            self.human.finish(task=a.task, time=a.time)
-        elif isinstance(a, ex_.Withdraw):
-            self.human.withdraw(task=a.task)
-        elif isinstance(a, ex_.AbortRobot):
-            self.robot.abort(why=a.why)
-        elif isinstance(a, ex_.HomeRobot):
-            self.robot.home()
-        elif isinstance(a, Halt):
-            self.human.halt()
-            self.robot.halt()
