@@ -91,8 +91,7 @@ def robot_status(e: Any, state: RobotState, track: RobotTrack, now: float,
                                              or track.task != track.lost):
             _lost(track, track.task, e.reason, state.ok, now, emit)  # redone after homing
     elif isinstance(e, RobotFault):
-        kind = getattr(e, "kind", None) or ("emergency_stop" if state.emergency_stop
-                                            else "stop")
+        kind = e.kind or ("emergency_stop" if state.emergency_stop else "stop")
         records.append({"kind": "robot_fault", "t": now, "fault": kind, "reason": e.reason})
         _log.warning("robot fault", fault=kind, reason=e.reason, agent="robot",
                      task=track.task, level=level_number(level))

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from typing import Any, Never
 
+from cellctl.core.monitoring.oedtw_monitor import OEDTWMonitor
 from cellctl.runtime.ports.base import Health, Port
 from drivers.wrist_stream import WristStream
 from statecharts.commands import ShowTask
@@ -20,10 +21,10 @@ class WristPort(Port[Never, ShowTask]):
 
     name = "wrist"
 
-    def __init__(self, stream: WristStream, monitor: Any,
+    def __init__(self, stream: WristStream, monitor: object,
                  records: list[dict[str, Any]]) -> None:
         self.stream = stream
-        self.monitor = monitor if hasattr(monitor, "feed") else None
+        self.monitor = monitor if isinstance(monitor, OEDTWMonitor) else None
         self.records = records
         self._task: str | None = None
         self._bad = 0

@@ -26,6 +26,7 @@ from cellctl.core.scheduler.dynamic import ScanInputs
 from cellctl.core.scheduler.reschedule import robot_remaining
 from cellctl.runtime.faces.mes import PlantRequest
 from cellctl.runtime.ports.events import ROBOT_STATUS, PanelHealth
+from cellctl.runtime.ports.planner_port import PlannerPort
 from cellctl.runtime.scan.clock import Clock
 from cellctl.runtime.scan.directives import direct
 from cellctl.runtime.scan.image import Health, InputEvent, InputImage, OutputImage, ScanSnapshot
@@ -99,6 +100,7 @@ class ScanRunner:
         self.cell, self.world, self.clock = cell, world, clock
         self.planning: Planning = (InlinePlanning(planner) if callable(planner)
                                    else planner)
+        self.planner = PlannerPort(cell, self.planning)  # the finished Plan comes in
         self.monitor = monitor
         self.start_at = start_at  # a resumed shift's cell time at the first scan
         # called with the scan time once the scan's records are complete and before its
@@ -244,7 +246,8 @@ class ScanRunner:
             events += tuple(self.inbox.take())
         robot, panel = self.inputs.health(self.world)
         timers = (ROBOT_TIMER,) if self.timers.expired(ROBOT_TIMER, now) else ()
-        return InputImage(now, events, self.planning.poll(), robot, panel, timers)
+        plans = self.planner.poll(now)
+        return InputImage(now, events, plans[0] if plans else None, robot, panel, timers)
 
     def _inputs(self, now: float, notes: list[ex_.Message]) -> ScanInputs:
         est = None
@@ -335,9 +338,8 @@ class ScanRunner:
     def _cell_command(self, c: Any, now: float) -> None:
         if isinstance(c, PlanJob):
             self.trail(c, None)
-            self.planning.submit(self.cell, c.job, c.state)
-            plan = self.planning.poll()  # inline planning: the plan in the same scan
-            if plan is not None:
+            self.planner.apply(c)
+            for plan in self.planner.poll(now):  # inline planning: the plan in the same scan
                 self.cellchart.planned(plan=plan)
             return
         if isinstance(c, JobStarted):
