@@ -42,7 +42,7 @@ from drivers.robot_events import (
     RobotState,
 )
 from drivers.robot_follow import may_send
-from drivers.robot_ops import Abort, Execute, Home, RobotOp, Withdraw
+from drivers.robot_ops import Abort, Execute, Home, RobotOp, WithdrawUntaken
 from drivers.robot_poll import BACKOFF_FIRST_S, HEARTBEAT_STALE_S, connect, poll, set_faults
 
 if TYPE_CHECKING:
@@ -162,7 +162,7 @@ class RobotDriver(ABC):
                 self.home(program, job, seq)
             case Abort(job, seq):
                 self.abort(job, seq)
-            case Withdraw(reason):
+            case WithdrawUntaken(reason):
                 self.withdraw(reason)
 
     async def reconcile(self, seq: int | None, program: int, job: int,

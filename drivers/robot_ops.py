@@ -38,10 +38,10 @@ class Abort:
 
 
 @dataclass(frozen=True)
-class Withdraw:
+class WithdrawUntaken:
     """Give up every execute/home not yet taken (the cell faulted)."""
 
     reason: str
 
 
-RobotOp = Execute | Home | Abort | Withdraw
+RobotOp = Execute | Home | Abort | WithdrawUntaken

@@ -15,7 +15,7 @@ from cellctl.runtime.ports.robot_poller import RobotPoller
 from cellctl.runtime.ports.robot_port import RobotBackend, Seen
 from drivers.robot_events import CommandFinished, RobotState
 from drivers.robot_local import LocalRobot, run_sync
-from drivers.robot_ops import RobotOp, Withdraw
+from drivers.robot_ops import RobotOp, WithdrawUntaken
 
 STALE_S = 3.0  # the robot's state older than this: the robot is not ready, and says why
 
@@ -84,7 +84,7 @@ class InProcessRobot(RobotBackend):
         return self.scan() + self.scan()
 
     def withdraw(self, reason: str) -> list[Seen]:
-        self.driver.apply(Withdraw(reason))
+        self.driver.apply(WithdrawUntaken(reason))
         return self.scan()
 
     def next_event(self, now: float) -> float | None:

@@ -23,7 +23,7 @@ from cellctl.runtime.ports.events import RobotStatus
 from cellctl.runtime.ports.robot_map import RobotTrack, robot_op, robot_status
 from drivers import ur_registers as ur
 from drivers.robot_events import CommandWritten, RobotEvent, RobotState
-from drivers.robot_ops import Abort, Execute, RobotOp, Withdraw
+from drivers.robot_ops import Abort, Execute, RobotOp, WithdrawUntaken
 from statecharts.commands import RobotCommand
 
 _log = logs.get_logger("cellctl.runtime.ports.robot_port")
@@ -47,7 +47,7 @@ class RobotBackend(ABC):
 
     def withdraw(self, reason: str) -> list[Seen]:
         """The cell faulted: nothing not yet taken may start (DESIGN §7.1)."""
-        self.submit(Withdraw(reason))
+        self.submit(WithdrawUntaken(reason))
         return []
 
     def next_seq(self) -> int | None:
