@@ -40,10 +40,14 @@ _NAMES = {1: "done", 2: "delegate", 3: "reassign"}
 class BusPanel(PanelBackend):
     """The panel driver (and the screen) behind the panel port."""
 
-    def __init__(self, cell: Cell, driver: PanelDriver, records: list[dict[str, Any]]) -> None:
+    def __init__(self, cell: Cell, driver: PanelDriver, records: list[dict[str, Any]], *,
+                 stamp_received: bool = False) -> None:
         self.cell = cell
         self.driver = driver
         self.records = records
+        # in-process the driver runs on the scan's own clock: a press is then stamped when the
+        # driver received it (the moment it happened), not when a scan read it
+        self.stamp_received = stamp_received
         self.by_number = {t.number: t.name for t in cell.tasks.values()}
         self.screen: Any = None  # the operator screen (runtime/faces/screen.py): its presses
         self.level: int | None = None  # for the logs
@@ -57,7 +61,8 @@ class BusPanel(PanelBackend):
         for p in self.driver.poll():
             if isinstance(p, ButtonPress):
                 self._presses.append(p)
-                out.append(Message(Agent.HUMAN, p.message, self.by_number.get(p.task), now))
+                out.append(Message(Agent.HUMAN, p.message, self.by_number.get(p.task),
+                                   p.received if self.stamp_received else now))
             elif isinstance(p, PanelLost):
                 self.online = False
                 self.records.append({"kind": "panel_lost", "t": now, "reason": p.reason})

@@ -16,10 +16,11 @@ serves: PLAYING/PAUSED/STOPPED, stops, the person at the pendant) behind the rea
 (`drivers.robot_local.LocalRobot`) on this world's virtual clock
 (`ports.robot_backends.InProcessRobot`), so `cellctl sim` runs the handshake of DESIGN §7.1
 — write order, readiness, withdrawal, fault kinds — and the driver's events reach the charts
-through the same robot port as on the buses. Its panel port's back-end gives the scenario's
-presses (`ScenarioPanel`). The world fires the scenario's robot events into the model;
-`next_event` asks the ports and the model when they next change, so virtual time still
-skips the scans in which nothing can happen.
+through the same robot port as on the buses. Its panel port's back-end (`sim.panel.SimPanel`)
+is sim_bus's simulated panel node behind the real panel driver (`drivers.panel_local`) and
+the bus back-end's mapping: the simulated human presses keys on the node. The world fires
+the scenario's robot events into the model; `next_event` asks the ports and the model when
+they next change, so virtual time still skips the scans in which nothing can happen.
 """
 
 from __future__ import annotations
@@ -29,15 +30,16 @@ import heapq
 import random
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 from cellctl import logs
 from cellctl.core.model import Agent, Cell
 from cellctl.core.scenario import Scenario, ScenarioEvent
-from cellctl.core.scheduler.execution import Message
 from cellctl.runtime.ports.cell_ports import CellPorts
-from cellctl.runtime.ports.panel_port import IO, PanelBackend, PanelEvent, PanelPort
+from cellctl.runtime.ports.panel_port import PanelPort
 from cellctl.runtime.ports.robot_backends import InProcessRobot
 from cellctl.runtime.ports.robot_port import RobotPort
+from cellctl.runtime.sim.panel import SimPanel
 from drivers.robot_local import LocalRobot
 from sim_bus.human_motion import MotionTrace, Template, execute, make_template
 from sim_bus.ur_dashboard_server import DEFAULT_PROGRAM, DashboardServer
@@ -55,28 +57,6 @@ class HumanMotion:
     start: float
     serial: int  # a new one for every task begun
     execution: MotionTrace
-
-
-class ScenarioPanel(PanelBackend):
-    """The panel port's in-process back-end for now: the simulated human's presses as the
-    panel port gives them (`Message`), and the human's task shown to the simulated human."""
-
-    def __init__(self, show: Callable[[ShowTask], None]) -> None:
-        self._show = show
-        self._presses: list[Message] = []
-
-    def press(self, message: Message) -> None:
-        self._presses.append(message)
-
-    def poll(self, now: float) -> list[PanelEvent]:
-        out, self._presses = self._presses, []
-        return list(out)
-
-    def show_task(self, cmd: ShowTask) -> IO | None:
-        return lambda: self._show(cmd)
-
-    def next_event(self) -> float | None:
-        return self._presses[0].time if self._presses else None
 
 
 class SimWorld(CellPorts):
@@ -115,8 +95,9 @@ class SimWorld(CellPorts):
                                  program=robot.get("program"), clock=self._clock)
         backend = InProcessRobot(self.driver, self._clock, lambda: self.program.status_at,
                                  lambda: self.program.running, self.program.next_change)
-        self.human_panel = ScenarioPanel(self._show)
-        super().__init__(cell, RobotPort(cell, backend), PanelPort(self.human_panel))
+        records: list[dict[str, Any]] = []  # what the wires said (a refused press, …)
+        self.human_panel = SimPanel(cell, self._clock, self._show, records)
+        super().__init__(cell, RobotPort(cell, backend, records), PanelPort(self.human_panel))
 
     def _clock(self) -> float:
         return self._now
@@ -142,8 +123,8 @@ class SimWorld(CellPorts):
         self._now = now
 
     def _press(self, message: str, task: str | None) -> None:
-        """The simulated human presses a button: the press as the panel port gives it."""
-        self.human_panel.press(Message(Agent.HUMAN, message, task, self._now))
+        """The simulated human presses a key on the simulated panel (now)."""
+        self.human_panel.press(message, task)
 
     # jobs and scenario triggers ---------------------------------------------------------
     def start_job(self, job: str, t0: float) -> None:
