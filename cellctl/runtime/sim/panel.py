@@ -22,16 +22,19 @@ from collections.abc import Callable
 from typing import Any
 
 from cellctl.core.model import Cell
+from cellctl.runtime.ports.base import Health
 from cellctl.runtime.ports.panel_bus import BusPanel
-from cellctl.runtime.ports.panel_port import IO
-from drivers.panel import PanelEvent, driver_options
-from drivers.panel_codec import Button, ButtonCommand, PanelCodec
+from cellctl.runtime.ports.panel_port import IO, PanelDisplay, PanelEvent
+from drivers.panel import ButtonPress, driver_options
+from drivers.panel import PanelEvent as DriverEvent
+from drivers.panel_codec import Button, ButtonCommand, PanelCodec, ReplyResult
 from drivers.panel_local import LocalPanel
 from sim_bus.panel_node import PanelNode
 from statecharts.commands import ShowTask
 
 BOOT_S = 1.0  # the panel is powered up this long before the shift starts
 BOOT_STEP_S = 0.1  # its start-up is stepped this often (boot-up, NMT start, heartbeats)
+_READY = Health()
 
 
 class HeldPanel(LocalPanel):
@@ -40,7 +43,7 @@ class HeldPanel(LocalPanel):
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
-        self.held: list[PanelEvent] = []
+        self.held: list[DriverEvent] = []
         self.held_since: float | None = None  # when the first event held was given
 
     def advance(self, now: float) -> None:
@@ -50,7 +53,15 @@ class HeldPanel(LocalPanel):
             self.held_since = now
         self.held += got
 
-    def poll(self, now: float | None = None) -> list[PanelEvent]:
+    def answer(self, press: ButtonPress, result: ReplyResult) -> None:
+        super().answer(press, result)
+        self.advance(self.clock())  # what the step gave waits for the scan, as a press does
+
+    def show(self, *args: Any, **kwargs: Any) -> None:
+        super().show(*args, **kwargs)
+        self.advance(self.clock())
+
+    def poll(self, now: float | None = None) -> list[DriverEvent]:
         out, self.held, self.held_since = self.held + super().poll(now), [], None
         return out
 
@@ -72,6 +83,7 @@ class SimPanel(BusPanel):
         self.held: HeldPanel = driver
         self.node: PanelNode = driver.peer
         self._seen = show
+        self._display: PanelDisplay | None = None
         self._power_up()
 
     def _clock(self) -> float:
@@ -96,6 +108,21 @@ class SimPanel(BusPanel):
         b = self.node.press(ButtonCommand[message.upper()], number)
         self.held.advance(self._clock())
         return b
+
+    def poll(self, now: float) -> list[PanelEvent]:
+        """Nothing given since the last scan: nothing to read (the study runs thousands of
+        shifts through here; the driver is stepped at presses, answers and display changes)."""
+        return super().poll(now) if self.held.held else []
+
+    def health(self) -> Health:
+        return _READY if self.driver.online else super().health()
+
+    def show(self, display: PanelDisplay) -> IO | None:
+        """Only a change is mapped (the display is given every scan)."""
+        if display == self._display and not display.journal_fault:
+            return None
+        self._display = display
+        return super().show(display)
 
     def show_task(self, cmd: ShowTask) -> IO | None:
         super().show_task(cmd)
