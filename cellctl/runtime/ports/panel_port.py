@@ -2,8 +2,8 @@
 panel's health; the display, the human's task and each press's answer out (DESIGN §8).
 
 The back-end is pluggable (`PanelBackend`): the CAN panel driver over the bus
-(`panel_bus.BusPanel`), or an in-process one for virtual time (today the scenario's presses,
-`sim.world`; the real panel driver's logic in-process plugs in at the same seam).
+(`panel_bus.BusPanel`), or, for virtual time, the same driver's logic in-process with the
+simulated panel node behind it (`sim.panel.SimPanel`, a `BusPanel` over `LocalPanel`).
 """
 
 from __future__ import annotations
