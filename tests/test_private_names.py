@@ -15,9 +15,7 @@ PROJECT = ("cellctl", "statecharts", "drivers", "sim_bus")
 FACED = ("drivers", "cellctl.runtime")
 
 KNOWN = {
-    "cellctl/bench/bus.py": {"cellctl.runtime.sim.buscell._Proc"},
     "sim_bus/keypad_node.py": {"sim_bus.panel_node._NodeNetwork"},
-    "tests/service/test_run_faults.py": {"cellctl.runtime.sim.buscell._Proc"},
 }
 
 

@@ -53,10 +53,10 @@ def _jitter_ms(r: ScanRunner) -> float:
 
 def run(quick: bool) -> dict:
     from cellctl.runtime.faces.cell_snapshot import SnapshotBoard
-    from cellctl.runtime.faces.mes import PlantInbox
     from cellctl.runtime.faces.opcua_config import sim_config
     from cellctl.runtime.faces.opcua_server import PlantServer
     from cellctl.runtime.faces.publish import SnapshotPublisher
+    from cellctl.runtime.ports.plant import PlantInbox
 
     cell = load_cell(PAPER_CELL)
     seconds = 3.0 if quick else 10.0

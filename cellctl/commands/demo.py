@@ -83,8 +83,8 @@ def demo(speed: float | None, quick: bool, shifts: int | None, out_dir: str,
     if opcua_port is not None:  # one server over the runs, each run's snapshot on its board
         from cellctl.commands.opcua import start_server
         from cellctl.runtime.faces.cell_snapshot import SnapshotBoard
-        from cellctl.runtime.faces.mes import PlantInbox
         from cellctl.runtime.faces.opcua_config import sim_config
+        from cellctl.runtime.ports.plant import PlantInbox
 
         board = SnapshotBoard()
         server = start_server(cell, board, PlantInbox(), sim_config(cell, opcua_port))

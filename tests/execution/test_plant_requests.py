@@ -11,8 +11,8 @@ from typing import Any
 
 from cellctl.core.cellfile import load_cell
 from cellctl.runtime.faces.cell_snapshot import SnapshotBoard
-from cellctl.runtime.faces.mes import PlantDesk, PlantInbox, PlantRequest
 from cellctl.runtime.faces.publish import SnapshotPublisher
+from cellctl.runtime.ports.plant import PlantDesk, PlantInbox, PlantRequest
 from cellctl.runtime.sim.simulate import simulate
 from statecharts.commands import TaskStarted
 

@@ -16,7 +16,7 @@ from typing import Any
 import pytest
 
 from cellctl.runtime.ports.robot_poller import RobotPoller
-from cellctl.runtime.sim.buscell import _Proc
+from cellctl.runtime.sim.buscell import SimProcess
 from drivers import ur_registers as ur
 from drivers.robot_modbus import ModbusRobot
 
@@ -36,7 +36,7 @@ def _until(cond: Any, timeout: float) -> bool:
 
 @pytest.fixture()
 def poller(tmp_path: Path):
-    robot = _Proc(["sim-robot", "--cell", str(PAPER), "--port", "0", "--dashboard-port", "0"],
+    robot = SimProcess(["sim-robot", "--cell", str(PAPER), "--port", "0", "--dashboard-port", "0"],
                   tmp_path)
     driver = ModbusRobot("127.0.0.1", robot.info["port"],
                          dashboard_port=robot.info["dashboard_port"], program="cellctl.urp")

@@ -112,15 +112,15 @@ class PlantFace:
 
     def __init__(self, cell: Cell, port: int) -> None:
         from cellctl.runtime.faces.cell_snapshot import SnapshotBoard
-        from cellctl.runtime.faces.mes import PlantInbox
+        from cellctl.runtime.ports.plant import PlantInbox
 
         self.board, self.inbox = SnapshotBoard(), PlantInbox()
         self.server = start_server(cell, self.board, self.inbox, sim_config(cell, port))
 
     def attach(self, runner: Any) -> None:
         """The runner takes the plant's calls and publishes its snapshots to the board."""
-        from cellctl.runtime.faces.mes import PlantDesk
         from cellctl.runtime.faces.publish import SnapshotPublisher
+        from cellctl.runtime.ports.plant import PlantDesk
 
         runner.inbox, runner.desk = self.inbox, PlantDesk(runner)
         SnapshotPublisher(runner, self.board)

@@ -27,11 +27,11 @@ from asyncua import Server, ua
 
 from cellctl import logs
 from cellctl.runtime.faces.cell_snapshot import CellEvent, SnapshotBoard
-from cellctl.runtime.faces.mes import METHODS, PlantInbox, PlantRequest
 from cellctl.runtime.faces.opcua_alarms import CellAlarms
 from cellctl.runtime.faces.opcua_pki import ensure_certificate, trust_validator
 from cellctl.runtime.faces.opcua_space import CellSpace, flat
 from cellctl.runtime.faces.opcua_users import CellRoles, CellUsers, caller
+from cellctl.runtime.ports.plant import METHODS, PlantInbox, PlantRequest
 
 POLL_S = 0.005  # how often the server looks for a newer snapshot (wall seconds)
 # values that move every scan (a clock, progress bars) are written at most this often; a

@@ -33,7 +33,7 @@ from cellctl.runtime.faces.cell_snapshot import (
     SnapshotBoard,
     machinery_state,
 )
-from cellctl.runtime.faces.mes import PlantCall
+from cellctl.runtime.ports.plant import PlantCall
 from statecharts.commands import (
     Answered,
     CellFault,

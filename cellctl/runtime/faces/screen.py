@@ -17,7 +17,6 @@ import hmac
 import json
 import queue
 import threading
-from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -27,6 +26,7 @@ if TYPE_CHECKING:  # aiohttp is imported when the screen is served: a start with
 
 from cellctl.logs import get_logger
 from cellctl.runtime.faces.screen_state import ScreenState
+from cellctl.runtime.ports.screen_press import ScreenPress
 
 ANSWER_WAIT_S = 1.0  # as the panel driver's: then "no answer, try again" (§12)
 MESSAGES = ("done", "delegate", "reassign")
@@ -53,28 +53,6 @@ def read_token(path: str | Path) -> str:
         raise ScreenConfigError(f"screen.token_file: {p}: the token is shorter than 16 "
                                 "characters")
     return text
-
-
-@dataclass
-class ScreenPress:
-    """A press on the screen, waiting for the cell's answer."""
-
-    message: str
-    task: str | None
-    answer: asyncio.Future[dict[str, Any]] | None = field(default=None, repr=False)
-    loop: asyncio.AbstractEventLoop | None = field(default=None, repr=False)
-    via: str = "screen"
-
-    def answered(self, result: str, code: int, reason: str) -> None:
-        """From the scan thread: hand the answer to the waiting request."""
-        fut, loop = self.answer, self.loop
-        if fut is None or loop is None:
-            return
-
-        def _set() -> None:
-            if not fut.done():
-                fut.set_result({"result": result, "code": code, "reason": reason})
-        loop.call_soon_threadsafe(_set)
 
 
 class ScreenServer:

@@ -15,10 +15,10 @@ from cellctl import logs
 from cellctl.core.levels import level_number
 from cellctl.core.model import Agent, Cell
 from cellctl.core.scheduler.execution import Message
-from cellctl.runtime.faces.screen import ScreenPress
 from cellctl.runtime.ports.base import Health
 from cellctl.runtime.ports.events import PanelHealth
 from cellctl.runtime.ports.panel_port import IO, PanelBackend, PanelDisplay, PanelEvent
+from cellctl.runtime.ports.screen_press import ScreenPress
 from drivers.panel import ButtonPress, PanelDriver
 from drivers.panel_codec import CellState, ReplyResult
 from drivers.panel_events import (

@@ -7,10 +7,41 @@ the scan sees a port whose one event is a finished plan.
 
 from __future__ import annotations
 
-from cellctl.core.model import Cell, Plan
+from typing import Protocol
+
+from cellctl.core.model import Cell, JobQualityState, Plan, Planner
 from cellctl.runtime.ports.base import Port
-from cellctl.runtime.service.planning import Planning
 from statecharts.commands import PlanJob
+
+
+class Planning(Protocol):
+    def submit(self, cell: Cell, job: str, state: JobQualityState) -> None: ...
+    def poll(self) -> Plan | None: ...
+    @property
+    def busy(self) -> bool: ...
+    def close(self) -> None: ...
+
+
+class InlinePlanning:
+    """The planner called in the scan that asks (virtual time: deterministic, instant)."""
+
+    def __init__(self, planner: Planner) -> None:
+        self.planner = planner
+        self._plan: Plan | None = None
+
+    def submit(self, cell: Cell, job: str, state: JobQualityState) -> None:
+        self._plan = self.planner(cell, job, state)
+
+    def poll(self) -> Plan | None:
+        plan, self._plan = self._plan, None
+        return plan
+
+    @property
+    def busy(self) -> bool:
+        return False
+
+    def close(self) -> None:
+        return None
 
 
 class PlannerPort(Port[Plan, PlanJob]):

@@ -16,9 +16,9 @@ from typing import Any
 
 from cellctl.core.model import Plan
 from cellctl.core.scheduler.execution import Message
-from cellctl.runtime.faces.mes import PlantRequest
 from cellctl.runtime.ports.base import Health
 from cellctl.runtime.ports.events import PanelHealth, RobotStatus
+from cellctl.runtime.ports.plant import PlantRequest
 from statecharts.commands import Answered, RobotCommand, ShowTask
 
 __all__ = ["Health", "InputEvent", "InputImage", "OutputCommand", "OutputImage",

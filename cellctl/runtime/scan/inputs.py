@@ -14,7 +14,6 @@ from typing import Any, Protocol
 
 from cellctl import logs
 from cellctl.core.scheduler.execution import Message
-from cellctl.runtime.faces.mes import PlantRequest
 from cellctl.runtime.ports.base import Health
 from cellctl.runtime.ports.events import (
     ROBOT_STATUS,
@@ -29,6 +28,7 @@ from cellctl.runtime.ports.events import (
     RobotHomed,
     RobotStatus,
 )
+from cellctl.runtime.ports.plant import PlantRequest
 from cellctl.runtime.scan.image import InputEvent
 from cellctl.runtime.scan.timers import ScanTimers
 from statecharts.robot import RobotChart

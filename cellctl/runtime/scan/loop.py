@@ -19,20 +19,19 @@ from typing import Any, Protocol
 
 from cellctl import logs
 from cellctl.core.levels import level_number
-from cellctl.core.model import Agent, Cell, JobQualityState, Plan
+from cellctl.core.model import Agent, Cell, Planner
 from cellctl.core.monitoring.monitor import HumanMonitor
 from cellctl.core.scheduler import execution as ex_
 from cellctl.core.scheduler.dynamic import ScanInputs
 from cellctl.core.scheduler.reschedule import robot_remaining
-from cellctl.runtime.faces.mes import PlantRequest
 from cellctl.runtime.ports.events import ROBOT_STATUS, PanelHealth
-from cellctl.runtime.ports.planner_port import PlannerPort
+from cellctl.runtime.ports.planner_port import InlinePlanning, PlannerPort, Planning
+from cellctl.runtime.ports.plant import PlantRequest
 from cellctl.runtime.scan.clock import Clock
 from cellctl.runtime.scan.directives import direct
 from cellctl.runtime.scan.image import Health, InputEvent, InputImage, OutputImage, ScanSnapshot
 from cellctl.runtime.scan.inputs import InputReader, StopTime, robot_status
 from cellctl.runtime.scan.timers import ScanTimers
-from cellctl.runtime.service.planning import InlinePlanning, Planning
 from drivers import ur_registers as ur
 from statecharts.base import ChartError
 from statecharts.cell import CellChart
@@ -52,7 +51,6 @@ from statecharts.commands import (
 from statecharts.human import HumanChart
 from statecharts.robot import HOME, RobotChart
 
-Planner = Callable[[Cell, str, JobQualityState], Plan]
 ROBOT_TIMER = "robot_task"
 _log = logs.get_logger("cellctl.runtime.scan.loop")
 

@@ -22,11 +22,11 @@ from cellctl import logs
 from cellctl.core.model import Cell
 from cellctl.monitoring import monitor_for_cell
 from cellctl.runtime.faces.cell_snapshot import SnapshotBoard
-from cellctl.runtime.faces.mes import PlantDesk, PlantInbox
 from cellctl.runtime.faces.publish import SnapshotPublisher
 from cellctl.runtime.faces.screen import ScreenServer
 from cellctl.runtime.faces.screen_state import LastAnswer, screen_state
 from cellctl.runtime.ports.bus_world import BusWorld
+from cellctl.runtime.ports.plant import PlantDesk, PlantInbox
 from cellctl.runtime.ports.robot_poller import RobotPoller
 from cellctl.runtime.scan.clock import AcceleratedClock
 from cellctl.runtime.scan.image import OutputImage, snapshot_json

@@ -15,10 +15,11 @@ import multiprocessing as mp
 import time
 from collections.abc import Callable
 from multiprocessing.connection import Connection
-from typing import Any, Protocol
+from typing import Any
 
 from cellctl import logs
 from cellctl.core.model import Cell, JobQualityState, Plan, Planner
+from cellctl.runtime.ports.planner_port import InlinePlanning, Planning  # noqa: F401 - re-exported
 
 GRACE_S = 5.0  # past the deadline before a silent worker is killed
 _log = logs.get_logger("cellctl.runtime.service.planning")
@@ -37,36 +38,6 @@ def milp_or_error(cell: Cell, job: str, state: JobQualityState) -> Plan:
         return solve_job(cell, job, state)
     except Exception as e:  # noqa: BLE001 - any solver failure is a job with no plan
         return error_plan(cell, job, f"planner failed: {type(e).__name__}: {e}")
-
-
-class Planning(Protocol):
-    def submit(self, cell: Cell, job: str, state: JobQualityState) -> None: ...
-    def poll(self) -> Plan | None: ...
-    @property
-    def busy(self) -> bool: ...
-    def close(self) -> None: ...
-
-
-class InlinePlanning:
-    """The planner called in the scan that asks (virtual time: deterministic, instant)."""
-
-    def __init__(self, planner: Planner) -> None:
-        self.planner = planner
-        self._plan: Plan | None = None
-
-    def submit(self, cell: Cell, job: str, state: JobQualityState) -> None:
-        self._plan = self.planner(cell, job, state)
-
-    def poll(self) -> Plan | None:
-        plan, self._plan = self._plan, None
-        return plan
-
-    @property
-    def busy(self) -> bool:
-        return False
-
-    def close(self) -> None:
-        return None
 
 
 def _serve(conn: Connection, planner: Planner) -> None:

@@ -15,7 +15,7 @@ from typing import Any
 
 from cellctl.core.levels import level_number
 from cellctl.core.model import Agent, Cell, JobQualityState, MetricState
-from cellctl.runtime.faces.mes import PlantCall
+from cellctl.runtime.ports.plant import PlantCall
 from statecharts.commands import (
     Answered,
     CellFault,

@@ -10,8 +10,9 @@ from typing import Any
 
 from cellctl.core.model import Agent
 from cellctl.core.scheduler.execution import Message
-from cellctl.runtime.faces.screen import ScreenPress, ScreenServer
+from cellctl.runtime.faces.screen import ScreenServer
 from cellctl.runtime.faces.screen_state import LastAnswer, screen_state
+from cellctl.runtime.ports.screen_press import ScreenPress
 from statecharts.commands import Answered
 
 

@@ -22,7 +22,7 @@ from cellctl.core.model import Cell
 GOOD, BAD_STATE, BAD_ARGUMENT = "Good", "BadInvalidState", "BadInvalidArgument"
 BAD_NOT_SUPPORTED = "BadNotSupported"
 METHODS = ("EnqueueJobs", "StartShift", "Hold", "Release")
-_log = logs.get_logger("cellctl.runtime.faces.mes")
+_log = logs.get_logger("cellctl.runtime.ports.plant")
 
 
 @dataclass(frozen=True)
