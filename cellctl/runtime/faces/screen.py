@@ -27,9 +27,10 @@ if TYPE_CHECKING:  # aiohttp is imported when the screen is served: a start with
 from cellctl.logs import get_logger
 from cellctl.runtime.faces.screen_state import ScreenState
 from cellctl.runtime.ports.screen_press import ScreenPress
+from drivers.panel_contract import MESSAGE_ROLES
 
 ANSWER_WAIT_S = 1.0  # as the panel driver's: then "no answer, try again" (§12)
-MESSAGES = ("done", "delegate", "reassign")
+MESSAGES = MESSAGE_ROLES  # the panel contract's messages: the screen offers the same three
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
 log = get_logger("cellctl.runtime.faces.screen", agent="human")
 

@@ -21,6 +21,7 @@ from cellctl.runtime.ports.panel_port import IO, PanelBackend, PanelDisplay, Pan
 from cellctl.runtime.ports.screen_press import ScreenPress
 from drivers.panel import ButtonPress, PanelDriver
 from drivers.panel_codec import CellState, ReplyResult
+from drivers.panel_contract import message_of
 from drivers.panel_events import (
     PanelAnswered,
     PanelBusError,
@@ -34,7 +35,6 @@ from statecharts.commands import Answered, ShowTask
 _log = logs.get_logger("cellctl.runtime.ports.panel_bus")
 _DISPLAY = {"idle": CellState.IDLE, "running": CellState.RUNNING, "paused": CellState.PAUSED,
             "fault": CellState.FAULT, "planning": CellState.PLANNING, "rest": CellState.REST}
-_NAMES = {1: "done", 2: "delegate", 3: "reassign"}
 
 
 class BusPanel(PanelBackend):
@@ -74,7 +74,7 @@ class BusPanel(PanelBackend):
             elif isinstance(p, PanelAnswered):  # refused by the driver: a message all the same
                 self.records.append({
                     "kind": "reply", "t": now, "msg_time": now, "source": "human",
-                    "message": _NAMES.get(p.command, f"command {p.command}"),
+                    "message": message_of(p.command),
                     "task": self.by_number.get(p.task, str(p.task) if p.task else None),
                     "accepted": False, "reason": p.why, "code": p.result,
                     "level": level_number(self.level)})

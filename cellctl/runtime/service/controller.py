@@ -199,7 +199,7 @@ class Controller:
 
     def _panel(self) -> str | None:
         return None if self.panel.online else (
-            f"no heartbeat from panel node {self.panel.codec.node:#04x}")
+            f"no heartbeat from panel node {self.panel.node:#04x}")
 
     async def _reconcile(self, driver: ModbusRobot) -> None:
         """On the poller's thread, before its scans: a resumed shift's robot command is
