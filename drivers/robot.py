@@ -388,6 +388,7 @@ class RobotDriver(ABC):
         cmd.written = True
         cmd.written_at = now
         self._set_cmd_seq(seq)
+        self._report_written()  # also when written between the reads (robot_prompt.write_now)
 
     def _set_faults(self, faults: tuple[str, ...], kind: FaultKind = "not_ready") -> None:
         set_faults(self, faults, kind)

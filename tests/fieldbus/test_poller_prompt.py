@@ -19,6 +19,7 @@ from cellctl.runtime.ports.robot_poller import RobotPoller
 from cellctl.runtime.sim.buscell import SimProcess
 from drivers import ur_registers as ur
 from drivers.robot_modbus import ModbusRobot
+from drivers.robot_ops import Execute
 
 PAPER = Path(__file__).resolve().parents[2] / "examples" / "paper_cell.toml"
 TICK_S = 2.0
@@ -63,7 +64,7 @@ def poller(tmp_path: Path):
 
 def _execute(p: RobotPoller, program: int) -> int:
     seq = p.next_seq()
-    p.submit([("execute", program, 1, seq)])
+    p.submit([Execute(program, 1, seq)])
     return seq
 
 

@@ -15,10 +15,10 @@ from typing import Any
 
 import pytest
 
-from cellctl.commands.run import _status_hook
 from cellctl.core.cellfile import load_cell
 from cellctl.runtime.service.controller import Controller
 from cellctl.runtime.service.notify import Notifier, Watchdog
+from cellctl.runtime.service.shift import status_hook
 from cellctl.runtime.sim.buscell import simulators, wired_cell
 
 PAPER = Path(__file__).resolve().parents[2] / "examples" / "paper_cell.toml"
@@ -80,7 +80,7 @@ def test_dead_robot_io_stops_the_watchdog_pings(tmp_path: Path, how: str) -> Non
             runner = threading.Thread(target=ctl.run, daemon=True)
             try:
                 ctl.start(30.0, lambda *_: None)
-                ctl.on_scan.append(_status_hook(ctl, notify, Watchdog(notify)))
+                ctl.on_scan.append(status_hook(ctl, notify, Watchdog(notify)))
                 runner.start()
                 assert _until(lambda: len(systemd.pings()) >= 3, 20.0), systemd.got
                 assert ctl.world.io_stalled(1.0) is None
