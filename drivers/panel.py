@@ -39,6 +39,7 @@ from drivers.panel_codec import (
     PanelCodec,
     Reply,
     ReplyResult,
+    display_byte,
 )
 from drivers.panel_events import (
     COUNTER_NAMES,
@@ -193,8 +194,9 @@ class PanelDriver(PanelFrames, ABC):
     def show(self, task: int | None, level: int = 0, cell_state: int = CellState.RUNNING,
              job: int = 0, robot_task: int | None = None) -> None:
         """What the display shows; sent when it changes and refreshed every second."""
-        self._submit(("show", Display(task=task or 0, level=level, cell_state=int(cell_state),
-                                      job=job, robot_task=robot_task or 0)))
+        self._submit(("show", Display(task=task or 0, level=display_byte(level),
+                                      cell_state=int(cell_state), job=display_byte(job),
+                                      robot_task=robot_task or 0)))
 
     def leds(self, red: int = 0, green: int = 0, blue: int = 0, blink: int = 0) -> None:
         self._submit(("leds", Leds(red, green, blue, blink)))

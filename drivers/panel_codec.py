@@ -116,6 +116,13 @@ class Display:
     robot_task: int = 0
 
 
+def display_byte(n: int) -> int:
+    """A level or job position for its one display byte (DESIGN §7.2 b2, b4: from 1): past
+    255 it wraps to 1 again, so a long shift's display still changes from job to job instead
+    of failing to encode; 0 (none) stays 0."""
+    return 0 if n <= 0 else (n - 1) % 255 + 1
+
+
 @dataclass(frozen=True)
 class Leds:
     red: int = 0

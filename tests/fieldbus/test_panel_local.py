@@ -264,3 +264,23 @@ def test_local_panel_from_the_cell_file(fast_cell: Any) -> None:
     first = next(p for p in events if isinstance(p, ButtonPress))
     d.answer(first, A.ACCEPTED)
     assert node.replies == [Reply(1, 0, 0, A.ACCEPTED)]  # at once: no scan in between
+
+
+def test_a_long_shifts_job_position_wraps_on_its_display_byte() -> None:
+    """DESIGN §7.2 gives the job's position (b4) and the level (b2) one byte each, while a
+    shift may run 100 000 jobs (§12): job 353 is shown as 98 (353 − 255), level 300 as 45,
+    job 255 as 255 — the frame always encodes, the display keeps changing."""
+    clock = [0.0]
+    d = LocalPanel(NUMBERS, lambda send: PanelNode(PanelCodec(P), send), clock=lambda: clock[0])
+    for t in (0.0, 0.25, 0.5):
+        clock[0] = t
+        d.poll()
+    assert isinstance(d.peer, PanelNode)
+    for job, level, shown_job, shown_level in ((255, 1, 255, 1), (353, 300, 98, 45),
+                                               (256, 255, 1, 255)):
+        clock[0] += 0.1
+        d.show(40, level=level, cell_state=CellState.RUNNING, job=job)
+        d.poll()
+        assert d.peer.display is not None
+        assert (d.peer.display.job, d.peer.display.level) == (shown_job, shown_level)
+        assert d.peer.display.task == 40
