@@ -30,7 +30,6 @@ from cellctl.runtime.ports.screen_press import ScreenPress
 from drivers.panel_contract import MESSAGE_ROLES
 
 ANSWER_WAIT_S = 1.0  # as the panel driver's: then "no answer, try again" (§12)
-MESSAGES = MESSAGE_ROLES  # the panel contract's messages: the screen offers the same three
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
 log = get_logger("cellctl.runtime.faces.screen", agent="human")
 
@@ -224,8 +223,8 @@ class ScreenServer:
         except (ValueError, AttributeError):
             return web.json_response({"error": "the body must be a JSON object "
                                       "{\"message\", \"task\"}"}, status=400)
-        if message not in MESSAGES or not (task is None or isinstance(task, str)):
-            return web.json_response({"error": f"message must be one of {', '.join(MESSAGES)}"
+        if message not in MESSAGE_ROLES or not (task is None or isinstance(task, str)):
+            return web.json_response({"error": f"message must be one of {', '.join(MESSAGE_ROLES)}"
                                       " and task a task name or null"}, status=400)
         loop = asyncio.get_running_loop()
         p = ScreenPress(message, task or None, loop.create_future(), loop)

@@ -19,7 +19,6 @@ from typing import Any
 
 from cellctl import logs
 from cellctl.core.model import Cell, JobQualityState, Plan, Planner
-from cellctl.runtime.ports.planner_port import InlinePlanning, Planning  # noqa: F401 - re-exported
 
 GRACE_S = 5.0  # past the deadline before a silent worker is killed
 _log = logs.get_logger("cellctl.runtime.service.planning")
