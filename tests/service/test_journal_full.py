@@ -49,12 +49,23 @@ def small_disk(tmp_path: Path):
 
 
 def _fill(mnt: Path) -> Path:
+    """Fill the disk to the last byte. Unbuffered: a buffered writer keeps what did not fit and
+    raises ENOSPC again when it is closed (it did on CI); the disk may also be full already."""
     filler = mnt / "filler"
-    with filler.open("wb") as f:
-        with contextlib.suppress(OSError):
-            while True:
-                f.write(b"\0" * 65536)
-                f.flush()
+    try:
+        fd = os.open(filler, os.O_WRONLY | os.O_CREAT | os.O_APPEND)
+    except OSError as e:
+        if e.errno != errno.ENOSPC:
+            raise
+        return filler
+    try:
+        while True:
+            os.write(fd, b"\0" * 65536)
+    except OSError as e:
+        if e.errno != errno.ENOSPC:
+            raise
+    finally:
+        os.close(fd)
     return filler
 
 
@@ -82,7 +93,7 @@ def test_a_full_disk_holds_the_cell_and_the_shift_goes_on(tmp_path: Path,
                 time.sleep(0.05)
             time.sleep(2.0)  # held for a while: retried every second, never crashed
             assert p.poll() is None, log.read_text()[-3000:]
-            filler.unlink()
+            filler.unlink(missing_ok=True)
             with contextlib.suppress(FileNotFoundError):
                 (small_disk / "more").unlink()
             rc, out = finish(p)
@@ -95,4 +106,4 @@ def test_a_full_disk_holds_the_cell_and_the_shift_goes_on(tmp_path: Path,
     result = json.loads(out)
     check_shift(result, cell)
     check_no_program_twice(robot_log, cell)
-    assert errno.ENOSPC and os.path.exists(journal)
+    assert os.path.exists(journal)
