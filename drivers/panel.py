@@ -99,6 +99,9 @@ class PanelDriver(PanelFrames, ABC):
         self._remote.nmt.add_heartbeat_callback(self._heartbeat)
         self._remote.emcy.add_callback(self._emcy)
         self._events: deque[PanelEvent] = deque(maxlen=MAX_EVENTS)
+        # called on the driver's thread once a press is queued for `poll` (the controller
+        # wakes its scan with it: a press is scanned when it arrives, DESIGN §9)
+        self.on_press: Callable[[], None] | None = None
         # the controller's own heartbeat (0x700+C, operational), sent by the back-end's timer
         self._heartbeat_out = self.codec.encode(Heartbeat(controller, NodeState.OPERATIONAL))
         # the logic's state (only the logic writes it)

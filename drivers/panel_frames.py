@@ -44,6 +44,7 @@ class PanelFrames:
     _desk_lock: Any
     _events: Any
     _setup: Any
+    on_press: Any
 
     def _frame(self, msg: can.Message, now: float) -> None:
         if msg.is_error_frame:
@@ -103,6 +104,8 @@ class PanelFrames:
             self._answered(r, _WHY.get(r.result, "refused by the panel driver"))
         if press is not None:
             self._events.append(press)
+            if self.on_press is not None:
+                self.on_press()
 
     def _keys(self, msg: can.Message, now: float) -> None:
         """The keypad's key TPDO: its rising edges as button frames (profile keypad)."""

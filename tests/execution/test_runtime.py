@@ -170,3 +170,23 @@ def test_accelerated_run_keeps_the_plans_order(paper_cell, paper_j1, plan_of, sc
             assert [x for x in _order(a) if x[1] == agent] == \
                 [x for x in _order(b) if x[1] == agent]
         assert b["makespan"] >= a["makespan"] - 1e-6
+
+
+def test_a_wake_cuts_the_real_clocks_sleep_short_and_is_cleared() -> None:
+    """`sleep_until_woken`: a wake set by another thread ends the sleep before its deadline
+    (True, the wake cleared); with no wake it returns at the deadline (False). The deadline is
+    30 s away so that only the wake can have ended the first sleep (no timing asserted)."""
+    import threading
+
+    from cellctl.runtime.scan.clock import WakeableClock
+
+    c = AcceleratedClock(1.0)
+    assert isinstance(c, WakeableClock) and not isinstance(VirtualClock(), WakeableClock)
+    wake = threading.Event()
+    threading.Timer(0.05, wake.set).start()
+    assert c.sleep_until_woken(c.now() + 30.0, wake) is True
+    assert not wake.is_set() and c.now() < 30.0
+    t = c.now() + 0.02
+    assert c.sleep_until_woken(t, wake) is False and c.now() >= t
+    wake.set()
+    assert c.sleep_until_woken(c.now() - 1.0, wake) is False  # passed already: not early

@@ -17,6 +17,7 @@ import hmac
 import json
 import queue
 import threading
+from collections.abc import Callable
 from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -63,6 +64,7 @@ class ScreenServer:
         self.token = token
         self.inputs = bind in LOOPBACK or token is not None
         self.presses: queue.SimpleQueue[ScreenPress] = queue.SimpleQueue()
+        self.on_press: Callable[[], None] | None = None  # a touch queued: wakes the scan
         self._state = ScreenState(inputs=self.inputs)
         self._state_json = json.dumps(self._state.to_json() | {"inputs": self.inputs})
         self._clients: set[web.WebSocketResponse] = set()
@@ -229,6 +231,8 @@ class ScreenServer:
         loop = asyncio.get_running_loop()
         p = ScreenPress(message, task or None, loop.create_future(), loop)
         self.presses.put(p)
+        if self.on_press is not None:
+            self.on_press()
         log.info("screen press", message=message, task=task)
         try:
             assert p.answer is not None

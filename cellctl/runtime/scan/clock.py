@@ -8,8 +8,9 @@ time is real time scaled by a speed factor, for simulated cells only.
 
 from __future__ import annotations
 
+import threading
 import time
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 _SPIN_S = 0.0015  # real seconds spun before a deadline instead of slept
 
@@ -23,6 +24,16 @@ class Clock(Protocol):
 
     def sleep_until(self, t: float) -> None:
         """Return at cell time t (at once if t has passed)."""
+        ...
+
+
+@runtime_checkable
+class WakeableClock(Clock, Protocol):
+    """A clock whose sleep an input can cut short (real and accelerated time): a panel press
+    is scanned when it arrives, not up to a period later (DESIGN §9, button → command)."""
+
+    def sleep_until_woken(self, t: float, wake: threading.Event) -> bool:
+        """As `sleep_until`, but return early once `wake` is set (clearing it): True then."""
         ...
 
 
@@ -64,6 +75,18 @@ class AcceleratedClock:
                 return
             if left > _SPIN_S:
                 time.sleep(left - _SPIN_S)
+
+    def sleep_until_woken(self, t: float, wake: threading.Event) -> bool:
+        target = self._t0 + t / self.speed
+        while True:
+            left = target - time.monotonic()
+            if wake.is_set():
+                wake.clear()
+                return left > 0
+            if left <= 0:
+                return False
+            if left > _SPIN_S:
+                wake.wait(left - _SPIN_S)
 
 
 class RealClock(AcceleratedClock):

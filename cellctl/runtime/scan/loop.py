@@ -12,6 +12,7 @@ scans every period only while Reschedule is live (the estimate may grow on any s
 from __future__ import annotations
 
 import math
+import threading
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -27,7 +28,7 @@ from cellctl.core.scheduler.reschedule import robot_remaining
 from cellctl.runtime.ports.events import ROBOT_STATUS, PanelHealth
 from cellctl.runtime.ports.planner_port import InlinePlanning, PlannerPort, Planning
 from cellctl.runtime.ports.plant import PlantRequest
-from cellctl.runtime.scan.clock import Clock
+from cellctl.runtime.scan.clock import Clock, WakeableClock
 from cellctl.runtime.scan.directives import direct
 from cellctl.runtime.scan.image import Health, InputEvent, InputImage, OutputImage, ScanSnapshot
 from cellctl.runtime.scan.inputs import InputReader, StopTime, robot_status
@@ -76,6 +77,7 @@ class ScanStats:
     scans: int = 0
     overruns: int = 0
     skipped: int = 0  # virtual time: scans jumped over because nothing could happen
+    woken: int = 0  # real clocks: scans begun before their deadline by a human's press
     # real clocks: how late each scan began after its deadline, cell seconds (bounded)
     lateness: deque[float] = field(default_factory=lambda: deque(maxlen=LATENESS_SAMPLES))
 
@@ -112,6 +114,9 @@ class ScanRunner:
         self.stopping: str | None = None  # SIGTERM: "finish" | "abort" (DESIGN §8)
         self.stopped = False
         self.period = cell.scan_period_ms / 1000.0
+        # set by an I/O thread when a human's press is queued: on a real clock the scan then
+        # begins at once (at most once a period) instead of at its deadline (DESIGN §9)
+        self.wake = threading.Event()
         self.human = HumanChart()
         self.robot = RobotChart()
         self.cellchart = CellChart(cell, reschedule=reschedule)
@@ -156,9 +161,20 @@ class ScanRunner:
         else:
             begin()
         self._drain(self.start_at)
+        wakeable = isinstance(self.clock, WakeableClock) and not self.clock.virtual
+        woken = False  # this period has had its press-woken scan
         while not self.finished:
             deadline = k * self.cell.scan_period_ms / 1000.0
-            self.clock.sleep_until(deadline)
+            if wakeable and not woken:
+                if self.clock.sleep_until_woken(deadline, self.wake):
+                    woken = True
+                    self.stats.woken += 1
+                    self._scan_now(self.clock.now())
+                    self.finished = self.finished or self.stopped
+                    continue  # the period's own scan still comes at its deadline
+            else:
+                self.clock.sleep_until(deadline)
+            woken = False
             late = self.clock.now() - deadline
             if not self.clock.virtual:
                 self.stats.lateness.append(late)
@@ -166,10 +182,15 @@ class ScanRunner:
                 self.stats.overruns += 1
                 k += int(late / self.period)
                 continue
-            self.scan(deadline)
+            self._scan_now(deadline)
             if self.finished:
                 break
             k = self._next_scan(k)
+
+    def _scan_now(self, now: float) -> None:
+        """One scan; a press queued from here on wakes the next (it may miss this one's read)."""
+        self.wake.clear()
+        self.scan(now)
 
     def _next_scan(self, k: int) -> int:
         if self.stopped:

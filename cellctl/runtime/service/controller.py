@@ -125,6 +125,9 @@ class Controller:
         self._buffer: list[dict[str, Any]] = []
         self._last_ex: Any = None
         self._fault_snapshots = False
+        self.panel.on_press = self.runner.wake.set  # a press is scanned when it arrives
+        if screen is not None:
+            screen.on_press = self.runner.wake.set
         self.runner.trail.observers.append(self._observe)
         self.runner.emit = self._output
         self.runner.before_scan.append(self._journal_health)
