@@ -4,11 +4,12 @@ One session over loopback: the CAN hub and the simulated UR10e as processes, the
 (`cellctl run`'s, in this process, real time, journaling as the service does) and, in a
 thread, a stand-in panel node of the bench's own on python-can's socketcand client
 (operational heartbeat, button frames, and an ear for the controller's heartbeat and display).
-First job: the human holds every task and delegates them one by one while the robot is
-idle; each press to the execute written on Modbus is one `bus` sample (both ends timed on
-this process's monotonic clock). Second job: a 20-task job planned by the paper's plain model
-under a 2 s deadline in the planning worker; while it is solved the scans' lateness (`scan`)
-and the controller's heartbeat gaps are measured; then the controller stops.
+First job (100 tasks of its own, 6 in a quick run): the human holds every task and delegates
+them one by one while the robot is idle; each press to the execute written on Modbus is one
+`bus` sample (both ends timed on this process's monotonic clock). Second job: a 20-task job
+planned by the paper's plain model under a 2 s deadline in the planning worker; while it is
+solved the scans' lateness (`scan`) and the controller's heartbeat gaps are measured; then the
+controller stops.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from cellctl.core.scheduler.given import given_plan
 from drivers.panel_codec import ButtonCommand, CellState, Display, PanelCodec, Reply
 
 NODE = 0x15
+PRESSES = 100  # a full run's presses: its p99 is then the second slowest, not the slowest
 _cache: dict[bool, dict[str, Any]] = {}
 
 
@@ -36,7 +38,10 @@ def _pct(xs: list[float], q: float) -> float:
     return xs[min(len(xs) - 1, int(q * (len(xs) - 1) + 0.5))] if xs else float("nan")
 
 
-def _cell_text(n_delegate: int, seed: int = 5) -> str:
+def _cell_text(n_delegate: int, seed: int = 5, presses: int = 0) -> str:
+    """The bench's cell: JP, 20 tasks (the first `n_delegate` a long human task and a short
+    robot one); JD, the first `n_delegate` of them, or with `presses` that many tasks
+    D1… of that kind of their own (a p99 needs more presses than JP has tasks)."""
     rng = random.Random(seed)
     out = ['[cell]\nname = "bench-bus"\nscan_period_ms = 10\n',
            '[assignment]\nsolver = "cbc"\ntime_limit_s = 2.0\nformulation = "plain"\n']
@@ -51,6 +56,10 @@ def _cell_text(n_delegate: int, seed: int = 5) -> str:
                    f'program = {i} }}\nhuman = {{ cost = {rng.uniform(0.1, 0.5):.2f}, '
                    f'time = {h} }}\nafter = {after!r}\n'.replace("'", '"'))
     jd = [f"T{i}" for i in range(1, n_delegate + 1)]
+    if presses:
+        jd = [f"D{i}" for i in range(1, presses + 1)]
+        out += [f'[tasks.{t}]\nrobot = {{ cost = 0.2, time = 0.3, program = {20 + i} }}\n'
+                f'human = {{ cost = 0.3, time = 60 }}\n' for i, t in enumerate(jd, start=1)]
     out.append(f'[jobs.JD]\ntasks = {jd!r}\n[jobs.JP]\ntasks = {names!r}\n'.replace("'", '"'))
     out.append('[shift]\njobs = ["JD", "JP"]\n')
     return "\n".join(out)
@@ -129,10 +138,11 @@ def session(quick: bool, cache: bool = True) -> dict[str, Any]:
     from cellctl.runtime.sim.buscell import SimProcess
 
     n = 6 if quick else 20
+    presses = n if quick else PRESSES
     tmp = tempfile.TemporaryDirectory(prefix="cellctl-bench-bus-")
     d = Path(tmp.name)
     base = d / "cell.toml"
-    base.write_text(_cell_text(n), encoding="utf-8")
+    base.write_text(_cell_text(n, presses=presses), encoding="utf-8")
     procs: list[SimProcess] = []
     try:
         hub = SimProcess(["sim-bus", "--port", "0"], d)
@@ -168,7 +178,7 @@ sdo_setup = false
             ctl.start(20.0, lambda *_: None)
             result: dict[str, Any] = {
                 "requests0": (ctl.driver.counters["requests"], time.monotonic())}
-            driver = threading.Thread(target=_operate, args=(ctl, panel, n, result),
+            driver = threading.Thread(target=_operate, args=(ctl, panel, presses, result),
                                       daemon=True)
             driver.start()
             ctl.run()
