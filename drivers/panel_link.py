@@ -56,6 +56,9 @@ def open_bus(options: Mapping[str, Any]) -> can.BusABC:
     if opts.get("interface") == "socketcand":
         host, port = opts.get("host", "127.0.0.1"), int(opts.get("port", 29536))
         opts["port"] = port
+        # python-can's TCP_NODELAY/QUICKACK: a frame is never held back by Nagle's algorithm
+        # behind an unacknowledged one (the bench saw presses wait 10-35 ms for that)
+        opts.setdefault("tcp_tune", True)
         with socket.create_connection((host, port), timeout=PROBE_TIMEOUT_S):
             pass
     return can.Bus(**opts)

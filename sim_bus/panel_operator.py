@@ -52,6 +52,7 @@ def open_panel_bus(opts: Mapping[str, Any]) -> can.BusABC:
     o = dict(opts)
     if o.get("interface") == "socketcand":
         o["port"] = int(o.get("port", 29536))
+        o.setdefault("tcp_tune", True)  # no frame held back by Nagle's algorithm
         with socket.create_connection((o.get("host", "127.0.0.1"), o["port"]), timeout=0.2):
             pass
     return can.Bus(**o)

@@ -72,7 +72,7 @@ class _Panel(threading.Thread):
         super().__init__(daemon=True, name="bench-panel")
         self.codec = PanelCodec(NODE, 0x01)
         self.bus = can.Bus(interface="socketcand", host="127.0.0.1", port=port,
-                           channel="can0")
+                           channel="can0", tcp_tune=True)  # a press not held back by Nagle
         self.display: Display | None = None
         self.replies: list[Reply] = []
         self.beats: list[float] = []
