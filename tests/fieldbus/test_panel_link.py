@@ -200,3 +200,24 @@ def test_sdo_setup_key_must_be_a_boolean() -> None:
                                                                      sdo_setup=False)))
     assert off.sdo_setup is False and not off.reopen_when_silent  # a virtual bus
     off.close()
+
+
+def test_a_socketcand_link_asks_python_can_for_tcp_tune_unless_the_cell_says_no(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Over socketcand the link opens python-can's bus with `tcp_tune` (TCP_NODELAY): without
+    it, Nagle's algorithm held a press frame back behind an unacknowledged one for 10-35 ms
+    (`bench bus`). A `[panel] tcp_tune = false` is passed on as it is; other interfaces get
+    no such key (python-can's socketcan would refuse it)."""
+    import socket
+
+    from drivers import panel_link
+
+    seen: list[dict[str, Any]] = []
+    monkeypatch.setattr(panel_link.can, "Bus", lambda **kw: seen.append(kw) or "bus")
+    with socket.create_server(("127.0.0.1", 0)) as probe:
+        port = probe.getsockname()[1]
+        base = {"interface": "socketcand", "host": "127.0.0.1", "port": port, "channel": "can0"}
+        assert panel_link.open_bus(base) == "bus"
+        assert panel_link.open_bus(base | {"tcp_tune": False}) == "bus"
+    panel_link.open_bus({"interface": "virtual", "channel": "x"})
+    assert [kw.get("tcp_tune") for kw in seen] == [True, False, None]
