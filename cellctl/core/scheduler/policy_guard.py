@@ -17,6 +17,16 @@ the robot took ahead at the level it came from — that the human could be hande
 task the robot still has to do waits for. The walk stops at the first robot task that
 waits for the human: then the human's work is what the robot needs, and holding them back
 would only stall both.
+
+And only while the wait is short: for such a robot task that ends, at nominal, within
+HOLD_SHARE of G's nominal time (an unknown end counts as now). Holding the human costs the job that wait
+whenever their work is the longer chain, on every shift; going ahead costs G's remainder only
+when the robot does fail back. Measured by `cellctl study` (paper's cell with rest "real", 40
+random cells a seed): held for any such task, the human lost random/slow 11–19 points of the
+limit's gap (seed 1: 36 % of it closed against 55 % with no guard); with no guard one
+random/robot shift of 120 came out 8.9 % longer than plain (seed 2: a 1-s wait for the
+robot's task against a 17-s G); at a share of 0.1 the first is nearly all won back (54 %)
+and the second held (no shift more than 0.9 % longer).
 """
 
 from __future__ import annotations
@@ -26,26 +36,29 @@ import math
 from cellctl.core.model import Agent
 from cellctl.core.scheduler.execution import Context, Execution
 
+HOLD_SHARE = 0.1  # hold the human only for robot work ending within this share of G's time
+
 
 def robot_starts(ex: Execution, ctx: Context, robot_remaining: float, horizon: float
-                 ) -> list[tuple[str, int]]:
+                 ) -> list[tuple[str, int, float]]:
     """The robot's tasks in hand or starting within `horizon` s, in its order, at nominal,
-    up to the first one that waits for a task of the human's: (task, its plan level)."""
+    up to the first one that waits for a task of the human's: (task, its plan level, when
+    it ends from now)."""
     came = dict(ex.ahead_from)
-    out = [(ex.robot, came.get(ex.robot, ex.level))] if ex.robot is not None else []
     # 0 when idle; the homing motion counts too; an unknown end (past nominal, stopped) can
     # come at any moment
     t = robot_remaining if math.isfinite(robot_remaining) else 0.0
-    done = set(ex.finished) | {r for r, _ in out}
+    out = [(ex.robot, came.get(ex.robot, ex.level), t)] if ex.robot is not None else []
+    done = set(ex.finished) | {r for r, _, _ in out}
     for li in range(ex.level, ex.schedule.n_levels):
         for task in ex.schedule.level(Agent.ROBOT, li):
             if not (math.isfinite(t) and t < horizon):
                 return out
             if not ctx.preds.get(task, frozenset()) <= done:
                 return out  # it waits for the human: they are needed, not at risk
-            out.append((task, came.get(task, li)))
-            done.add(task)
             t += ctx.robot_time.get(task, 0.0)
+            out.append((task, came.get(task, li), t))
+            done.add(task)
     return out
 
 
@@ -57,7 +70,9 @@ def robot_successor_waits(ex: Execution, ctx: Context, task: str) -> bool:
 def failure_would_wait(ex: Execution, ctx: Context, task: str, level: int,
                        robot_remaining: float) -> bool:
     """The human going ahead with `task` (of their level `level`) could hold up the robot
-    after a robot failure that plain execution would have met with the human free."""
+    after a robot failure that plain execution would have met with the human free, and
+    waiting for that robot work to end is short beside `task` (HOLD_SHARE)."""
     horizon = ctx.human_time.get(task, 0.0)
     return any(li < level and ctx.able(Agent.HUMAN, r) and robot_successor_waits(ex, ctx, r)
-               for r, li in robot_starts(ex, ctx, robot_remaining, horizon))
+               and end <= HOLD_SHARE * horizon
+               for r, li, end in robot_starts(ex, ctx, robot_remaining, horizon))
