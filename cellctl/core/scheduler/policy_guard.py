@@ -19,14 +19,14 @@ waits for the human: then the human's work is what the robot needs, and holding 
 would only stall both.
 
 And only while the wait is short: for such a robot task that ends, at nominal, within
-HOLD_SHARE of G's nominal time (an unknown end counts as now). Holding the human costs the job that wait
-whenever their work is the longer chain, on every shift; going ahead costs G's remainder only
-when the robot does fail back. Measured by `cellctl study` (paper's cell with rest "real", 40
-random cells a seed): held for any such task, the human lost random/slow 11–19 points of the
-limit's gap (seed 1: 36 % of it closed against 55 % with no guard); with no guard one
-random/robot shift of 120 came out 8.9 % longer than plain (seed 2: a 1-s wait for the
-robot's task against a 17-s G); at a share of 0.1 the first is nearly all won back (54 %)
-and the second held (no shift more than 0.9 % longer).
+HOLD_SHARE of G's nominal time (an unknown end counts as now). Holding the human costs the job
+that wait whenever their work is the longer chain, on every shift; going ahead costs G's
+remainder only when the robot does fail back. Measured by `cellctl study` (the paper's cell
+with rest "real", 40 random cells a seed): held for any such task, the human lost
+random/slow 11-19 points of the limit's gap (seed 1: 36 % closed against 55 % with no
+guard); with no guard one random/robot shift of 120 came out 8.9 % longer than plain (seed 2:
+a 1-s wait for the robot's task against a 17-s G); at a share of 0.1 the first is nearly all
+won back (54 %) and the second held (no shift more than 0.9 % longer).
 """
 
 from __future__ import annotations
