@@ -8,11 +8,17 @@ from typing import Any
 from exec_cases import EPS, cases
 from hypothesis import strategies as st
 
-from cellctl.core.model import Agent, Cell, Plan
+from cellctl.core.model import Agent, Cell, Plan, SchedulerConfig
 from cellctl.core.scenario import Scenario, parse_scenario
 from cellctl.runtime.sim.simulate import fixed_planner, simulate
 
 HOME_S = 5.0  # the cell's default home_time
+
+
+def keeps_human_order(policy: SchedulerConfig, reschedule: bool = True) -> bool:
+    """Every policy keeps the human's order the plan's but the default, `fill` with the
+    look-ahead, whose orders may change (core/scheduler/reorder.py)."""
+    return not (reschedule and policy.reschedule == "fill" and policy.lookahead)
 
 
 @st.composite
@@ -42,7 +48,9 @@ def cases_with_messages(draw: Any) -> tuple[Cell, Plan, Scenario]:
     return cell, plan, parse_scenario(data, cell)
 
 
-def check_invariants(cell: Cell, plan: Plan, scenario: Scenario, job: dict[str, Any]) -> None:
+def check_invariants(cell: Cell, plan: Plan, scenario: Scenario, job: dict[str, Any],
+                     plan_order: bool = True) -> None:
+    """plan_order: the human's tasks in the plan's order (else only the plan's tasks)."""
     tl = job["timeline"]
     assert all(e["outcome"] == "done" for e in tl)  # no messages: nothing aborted
     done = [e["task"] for e in tl]
@@ -60,9 +68,10 @@ def check_invariants(cell: Cell, plan: Plan, scenario: Scenario, job: dict[str, 
         mine = sorted((e for e in tl if e["agent"] == agent), key=lambda e: e["start"])
         for a, b in zip(mine, mine[1:], strict=False):
             assert a["end"] <= b["start"] + EPS, (a, b)
-    # without messages the human's order is the plan's
+    # without messages the human does the plan's tasks, in its order unless the policy says
     human = [e["task"] for e in sorted(tl, key=lambda e: e["start"]) if e["agent"] == "human"]
-    assert human == [t for lv in plan.levels for t in lv.human]
+    plan_h = [t for lv in plan.levels for t in lv.human]
+    assert human == plan_h if plan_order else sorted(human) == sorted(plan_h)
     assert abs(job["makespan"] - max(e["end"] for e in tl)) < EPS
 
 
@@ -125,4 +134,5 @@ def check_sound_under_messages(cell: Cell, plan: Plan, scenario: Scenario,
     touched = moved_to_human | moved_to_robot
     human = [e["task"] for e in sorted(done.values(), key=lambda e: e["start"])
              if e["agent"] == "human" and e["task"] not in touched]
-    assert human == [t for t in plan_h if t in human]
+    if keeps_human_order(cell.scheduler, reschedule):
+        assert human == [t for t in plan_h if t in human]

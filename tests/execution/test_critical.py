@@ -60,9 +60,11 @@ def test_a_task_waiting_for_the_robots_own_work_is_not_first():
 
 
 def test_the_scan_reports_the_move_and_starts_it():
+    # the default policy's scan: its orders (reorder.py) look first and find the same move
     new, actions = step(EX, CTX, ScanInputs(human_estimate=("T14", 27.0)),
                         policy=SchedulerConfig("fill", True))
-    assert WentAhead(Agent.ROBOT, ("T10",), 0, "critical") in actions
+    assert any(isinstance(a, WentAhead) and a.agent is Agent.ROBOT and a.tasks[0] == "T10"
+               for a in actions)
     assert Assign(Agent.ROBOT, "T10", 0) in actions and new.robot == "T10"
     # the paper's policy and `fill` without the look-ahead keep the plan's order
     for policy in (SchedulerConfig("paper", False), SchedulerConfig("fill", False)):

@@ -15,7 +15,12 @@ from typing import Any
 
 import pytest
 from exec_cases import EPS, cases
-from exec_checks import cases_with_messages, check_invariants, check_sound_under_messages
+from exec_checks import (
+    cases_with_messages,
+    check_invariants,
+    check_sound_under_messages,
+    keeps_human_order,
+)
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -42,7 +47,8 @@ def _run(cell: Cell, plan: Plan, scenario: Scenario, policy: SchedulerConfig | N
 def test_every_policy_keeps_the_invariants(case):
     cell, plan, scenario = case
     for policy in POLICIES:
-        check_invariants(cell, plan, scenario, _run(cell, plan, scenario, policy))
+        check_invariants(cell, plan, scenario, _run(cell, plan, scenario, policy),
+                         keeps_human_order(policy))
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -51,7 +57,7 @@ def test_with_nominal_times_no_policy_makes_a_job_longer_than_its_plan(case):
     cell, plan, _ = case
     for policy in POLICIES:
         job = _run(cell, plan, NOMINAL, policy)
-        check_invariants(cell, plan, NOMINAL, job)
+        check_invariants(cell, plan, NOMINAL, job, keeps_human_order(policy))
         assert job["makespan"] <= plan.cycle_time + EPS, (policy, job["makespan"])
 
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 from typing import Any
 
 from exec_cases import EPS, cases, robot_overrun_cases
-from exec_checks import check_invariants
+from exec_checks import check_invariants, keeps_human_order
 from hypothesis import HealthCheck, given, settings
 
 from cellctl.core.model import Agent, Cell, Plan
@@ -29,7 +29,7 @@ def test_execution_invariants_and_the_level_barrier(case):
     cell, plan, scenario = case
     for reschedule in (True, False):
         job = _run(cell, plan, scenario, reschedule)
-        check_invariants(cell, plan, scenario, job)
+        check_invariants(cell, plan, scenario, job, keeps_human_order(cell.scheduler, reschedule))
         if reschedule:
             continue
         level_of = {t: i for i, lv in enumerate(plan.levels) for t in lv.human + lv.robot}

@@ -28,8 +28,8 @@ from cellctl.core.scheduler.execution import (
 )
 from cellctl.core.scheduler.schedule import (
     Schedule,
-    append,
     blocked_task,
+    join_level,
     push_front,
     remove,
 )
@@ -118,10 +118,11 @@ def _moved(ex: Execution, schedule: Schedule, task: str) -> Execution:
 
 
 def _human_delegate(ex: Execution, ctx: Context, m: Message) -> tuple[Execution, list[Action]]:
-    """Delegate: a task of the human's goes to the end of the robot's level."""
+    """Delegate: a task of the human's joins the robot's level (at its end, or before a
+    task there that needs it)."""
     new, acts, in_hand = _hand_over(
         ex, ctx, m, Agent.HUMAN, "delegated",
-        lambda s, task: append(s, Agent.ROBOT, ex.level, [task]))
+        lambda s, task: join_level(s, Agent.ROBOT, ex.level, task, ctx.preds))
     if in_hand is not None:
         acts.append(Withdraw(in_hand))
     return new, acts

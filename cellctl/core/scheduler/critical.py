@@ -42,7 +42,7 @@ SPREAD = 0.3  # the draws' lognormal sigma (a person's times; the study's famili
 def chain_tails(ex: Execution, ctx: Context, pace: float) -> dict[str, float]:
     """Each unfinished task's longest chain to the job's end (its own time included) over
     the precedences and the human's order, the human's task in hand first."""
-    human, robot = _orders(ex, ex.schedule)
+    human, robot = agent_orders(ex, ex.schedule)
     dur: dict[str, float] = {t: ctx.human_time.get(t, 0.0) * pace for t in human}
     dur.update({t: ctx.robot_time.get(t, 0.0) for t in robot})
     succ: dict[str, list[str]] = {t: [] for t in dur}
@@ -64,7 +64,7 @@ def chain_tails(ex: Execution, ctx: Context, pace: float) -> dict[str, float]:
     return tail
 
 
-def _orders(ex: Execution, s: Schedule) -> tuple[list[str], list[str]]:
+def agent_orders(ex: Execution, s: Schedule) -> tuple[list[str], list[str]]:
     human = ([ex.human] if ex.human is not None else []) + [
         t for li in range(ex.level, s.n_levels) for t in s.level(Agent.HUMAN, li)]
     robot = ([ex.robot] if ex.robot is not None else []) + [
@@ -80,15 +80,18 @@ def spread(k: int, task: str) -> float:
 
 
 def estimated_end(ex: Execution, ctx: Context, s: Schedule, pace: float, human_left: float,
-                  k: int = 0) -> float:
+                  k: int = 0, robot_left: float | None = None) -> float:
     """When the job would end with each agent in its order of `s`, no barrier, every task at
-    its start's earliest (the human's in hand by monitorH, later ones at the pace); inf when
-    the orders and the precedences wait on each other."""
-    human, robot = _orders(ex, s)
+    its start's earliest (the human's in hand by monitorH, later ones at the pace; the
+    robot's in hand `robot_left`, None: its nominal time); inf when the orders and the
+    precedences wait on each other."""
+    human, robot = agent_orders(ex, s)
     dur = {t: ctx.human_time.get(t, 0.0) * pace * spread(k, t) for t in human}
     dur.update({t: ctx.robot_time.get(t, 0.0) * spread(k, t) for t in robot})
     if ex.human is not None:
         dur[ex.human] = human_left
+    if ex.robot is not None and robot_left is not None and math.isfinite(robot_left):
+        dur[ex.robot] = robot_left
     after: dict[str, list[str]] = {t: [p for p in ctx.preds.get(t, ()) if p in dur]
                                    for t in dur}
     for seq in (human, robot):
@@ -156,6 +159,22 @@ def critical_first(ex: Execution, ctx: Context, pace: float, human_left: float) 
     return ex if chosen is None else replace(ex, schedule=chosen)
 
 
-def _to_front(s: Schedule, level: int, li: int, task: str) -> Schedule:
-    s = s.with_level(Agent.ROBOT, li, tuple(t for t in s.level(Agent.ROBOT, li) if t != task))
-    return s.with_level(Agent.ROBOT, level, (task,) + s.level(Agent.ROBOT, level))
+def wins(ex: Execution, ctx: Context, moved: Schedule, pace: float, human_left: float,
+         keep: list[float], robot_left: float | None = None) -> list[float] | None:
+    """The estimated ends with `moved` on every draw if it wins (earlier at nominal, never
+    later on a draw, earlier on WIN of them), else None."""
+    ends = []
+    for d in range(DRAWS):
+        e = estimated_end(ex, ctx, moved, pace, human_left, d, robot_left)
+        if e > keep[d] - (_EPS if d == 0 else -_EPS):
+            return None
+        ends.append(e)
+    if sum(e < kd - _EPS for e, kd in zip(ends, keep, strict=True)) < WIN * DRAWS:
+        return None
+    return ends
+
+
+def _to_front(s: Schedule, level: int, li: int, task: str, agent: Agent = Agent.ROBOT
+              ) -> Schedule:
+    s = s.with_level(agent, li, tuple(t for t in s.level(agent, li) if t != task))
+    return s.with_level(agent, level, (task,) + s.level(agent, level))

@@ -35,6 +35,7 @@ from cellctl.core.scheduler.execution import (
 )
 from cellctl.core.scheduler.policy_guard import failure_would_wait
 from cellctl.core.scheduler.pulled import pull, started, unpull, waits_for_moves
+from cellctl.core.scheduler.reorder import reorder
 from cellctl.core.scheduler.reschedule import candidates, reschedule, residual_time, window
 from cellctl.core.scheduler.schedule import next_task, peek
 
@@ -139,6 +140,8 @@ def step(ex: Execution, ctx: Context, inp: ScanInputs, *, reschedule_on: bool = 
                                None if both else robot_left(ex, ctx, inp, robot_ready))
                 if new is not ex and not _lookahead_risky(ex, ctx, inp, robot_ready):
                     ex = _went(ex, new, Agent.HUMAN, "lookahead", actions)
+            if mode == "fill" and both:
+                ex = _reorder(ex, ctx, inp, robot_ready, actions)
             if ahead and robot_ready:
                 ex = _went(ex, go_ahead(ex, ctx, Agent.ROBOT,
                                         None if both else t_res(ex, ctx, inp)),
@@ -179,6 +182,29 @@ def _critical(ex: Execution, ctx: Context, inp: ScanInputs, actions: list[Action
     if set(new.schedule.level(Agent.ROBOT, ex.level)) <= before:
         return new  # an order within the level: nothing went ahead
     return _went(ex, new, Agent.ROBOT, "critical", actions)
+
+
+def _reorder(ex: Execution, ctx: Context, inp: ScanInputs, robot_ready: bool,
+             actions: list[Action]) -> Execution:
+    """Both agents' orders by a list schedule at the pace so far (reorder.py), looked at when
+    an agent is free and something ended, started or moved since the last look; the tasks it
+    brings into the level went ahead."""
+    key = (ex.level, ex.schedule, ex.finished, ex.human, ex.robot)
+    free = ex.human is None or (ex.robot is None and robot_ready)
+    if not free or ex.decided_orders == key:
+        return ex
+    lo, hi = PACE_LIMITS
+    rem = _robot_in_hand_left(ex, inp, robot_ready) if ex.robot is not None else 0.0
+    new = reorder(ex, ctx, min(hi, max(lo, inp.human_pace)), _in_hand_left(ex, ctx, inp), rem)
+    if new is ex:
+        return replace(ex, decided_orders=key)
+    for agent in Agent:
+        moved = replace(ex, schedule=ex.schedule.with_levels(agent, new.schedule.of(agent)))
+        if set(moved.schedule.level(agent, ex.level)) <= set(ex.schedule.level(agent, ex.level)):
+            ex = moved  # an order within the level: nothing went ahead
+        else:
+            ex = _went(ex, moved, agent, "reorder", actions)
+    return ex
 
 
 def _lookahead_risky(ex: Execution, ctx: Context, inp: ScanInputs, robot_ready: bool) -> bool:

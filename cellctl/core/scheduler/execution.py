@@ -85,6 +85,7 @@ class Execution:
     # the state (level, schedule, finished, tasks in hand) the robot's critical task was last
     # looked for in without a move (critical.py: decided again only when one of them changes)
     decided: tuple[object, ...] = ()
+    decided_orders: tuple[object, ...] = ()  # the same for both agents' orders (reorder.py)
 
     def in_hand(self, agent: Agent) -> str | None:
         return self.human if agent is Agent.HUMAN else self.robot

@@ -109,6 +109,15 @@ def append(s: Schedule, agent: Agent, level: int, tasks: Sequence[str]) -> Sched
     return s.with_level(agent, level, s.level(agent, level) + tuple(tasks))
 
 
+def join_level(s: Schedule, agent: Agent, level: int, task: str, preds: Preds) -> Schedule:
+    """Join a task to the agent's level: at its end, or just before the first task there
+    that needs it (one taken ahead of a later level, or put there by the default policy's
+    orders), so that the task does not queue behind work that waits for it."""
+    lv = s.level(agent, level)
+    at = next((k for k, t in enumerate(lv) if task in preds.get(t, frozenset())), len(lv))
+    return s.with_level(agent, level, lv[:at] + (task,) + lv[at:])
+
+
 def blocked_task(s: Schedule, level: int, preds: Preds, finished: frozenset[str],
                  in_hand: Iterable[str]) -> str | None:
     """The first task the schedule could never start, or None if it can run to the end.

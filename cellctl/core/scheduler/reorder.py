@@ -1,0 +1,129 @@
+"""Both agents' orders by a list schedule at the real pace so far (DESIGN §3.4, beyond: the
+default policy, `fill` with the look-ahead).
+
+With both barriers gone the plan's levels no longer pace the job, and the orders the MILP
+chose for nominal times need not serve the real ones: a slow operator's chain may make a robot
+task that waits on three of their tasks the job's end, while the plan has them do first a task
+whose successor the robot could have done at any time (measured, random/slow: plain 141.8 s,
+the plan's orders without barriers 141.8 s, the limit 130 s with the operator doing the first
+level's second task first). So when an agent is free (and the state has changed since the
+last look), the rest of the job is list-scheduled at the estimated times — the human's task in
+hand by monitorH, their later tasks at the pace kept so far in the job, the robot's at
+nominal — with the longest chain first, or the chain plus the other agent's chain it frees,
+and seeded perturbations of both; the best of those
+orders replaces both agents' orders only if the job then ends earlier at nominal times than
+in the current orders, no later on any of the draws critical.py weighs and earlier on three
+in four of them (so a change that only the point estimate favours is not made). The human's
+new order is what the display shows next; a task is still only started once its
+predecessors are finished, so a wrong estimate can make an agent wait, never break a
+precedence.
+"""
+
+from __future__ import annotations
+
+import random
+from collections.abc import Callable, Sequence
+from dataclasses import replace
+
+from cellctl.core.model import Agent
+from cellctl.core.scheduler.critical import DRAWS, agent_orders, chain_tails, estimated_end, wins
+from cellctl.core.scheduler.execution import Context, Execution
+from cellctl.core.scheduler.schedule import Schedule
+
+TRIES = 24  # perturbed priorities tried besides the two base ones (seeded: same every run)
+JITTER = 0.3  # … each a uniform factor in 1 ± JITTER on a task's chain
+_EPS = 1e-6
+
+
+def list_orders(ex: Execution, ctx: Context, pace: float, human_left: float,
+                robot_left: float, priority: dict[str, float]) -> tuple[list[str], list[str]]:
+    """Each agent's order when, from now, a free agent always starts the ready task of its
+    own with the highest priority (ties: the current order), at the estimated times."""
+    human, robot = agent_orders(ex, ex.schedule)
+    mine = {t: Agent.HUMAN for t in human} | {t: Agent.ROBOT for t in robot}
+    rank = {t: k for k, t in enumerate(human + robot)}
+    dur = {t: ctx.human_time.get(t, 0.0) * pace for t in human}
+    dur.update({t: ctx.robot_time.get(t, 0.0) for t in robot})
+    end: dict[str, float] = {}
+    free = {Agent.HUMAN: 0.0, Agent.ROBOT: 0.0}
+    out: dict[Agent, list[str]] = {Agent.HUMAN: [], Agent.ROBOT: []}
+    for agent, t, left in ((Agent.HUMAN, ex.human, human_left),
+                           (Agent.ROBOT, ex.robot, robot_left)):
+        if t is not None:
+            end[t] = free[agent] = left
+            out[agent].append(t)
+    todo = [t for t in human + robot if t not in end]
+    while todo:
+        best: tuple[float, float, int] | None = None
+        pick = todo[0]
+        for t in todo:
+            ps = [p for p in ctx.preds.get(t, ()) if p in mine]
+            if any(p not in end for p in ps):
+                continue
+            start = max([free[mine[t]], *(end[p] for p in ps)])
+            key = (start, -priority.get(t, 0.0), rank[t])
+            if best is None or key < best:
+                best, pick = key, t
+        if best is None:
+            break  # the rest waits on work outside the job's orders: keep them as they are
+        end[pick] = free[mine[pick]] = best[0] + dur[pick]
+        out[mine[pick]].append(pick)
+        todo.remove(pick)
+    for t in todo:
+        out[mine[t]].append(t)
+    return out[Agent.HUMAN], out[Agent.ROBOT]
+
+
+def handing_over(ex: Execution, ctx: Context, tail: dict[str, float]) -> dict[str, float]:
+    """Each task's chain plus the longest chain of the other agent's that waits for it: a
+    task that frees the other agent's work goes before a longer one that frees nothing."""
+    human, robot = agent_orders(ex, ex.schedule)
+    mine = {t: Agent.HUMAN for t in human} | {t: Agent.ROBOT for t in robot}
+    out = dict(tail)
+    for t, agent in mine.items():
+        for p in ctx.preds.get(t, ()):
+            if p in mine and mine[p] is not agent:
+                out[p] = max(out[p], tail[p] + tail[t])
+    return out
+
+
+def with_orders(ex: Execution, human: Sequence[str], robot: Sequence[str]) -> Schedule:
+    """The schedule with each agent's tasks still to start in the given order, all in the
+    current level (no barrier is left to keep them apart)."""
+    s = ex.schedule
+    empty: tuple[tuple[str, ...], ...] = ((),) * s.n_levels
+    h = [t for t in human if t != ex.human]
+    r = [t for t in robot if t != ex.robot]
+    hl = list(empty)
+    rl = list(empty)
+    hl[ex.level], rl[ex.level] = tuple(h), tuple(r)
+    return Schedule(human=tuple(hl), robot=tuple(rl))
+
+
+def reorder(ex: Execution, ctx: Context, pace: float, human_left: float, robot_left: float,
+            allowed: Callable[[Schedule], bool] = lambda s: True) -> Execution:
+    """Both agents' orders replaced by the best list schedule's if it wins on the draws
+    (module docstring); `ex` unchanged otherwise."""
+    if ex.done:
+        return ex
+    s = ex.schedule
+    keep = [estimated_end(ex, ctx, s, pace, human_left, k, robot_left) for k in range(DRAWS)]
+    tail = chain_tails(ex, ctx, pace)
+    hand = handing_over(ex, ctx, tail)
+    rng = random.Random(0)
+    prios = [tail, hand] + [
+        {t: v * rng.uniform(1 - JITTER, 1 + JITTER) for t, v in base.items()}
+        for _ in range(TRIES // 2) for base in (tail, hand)]
+    best: tuple[float, Schedule] | None = None
+    seen: set[Schedule] = {s}
+    for prio in prios:
+        cand = with_orders(ex, *list_orders(ex, ctx, pace, human_left, robot_left, prio))
+        if cand in seen:
+            continue
+        seen.add(cand)
+        e = estimated_end(ex, ctx, cand, pace, human_left, 0, robot_left)
+        if e < keep[0] - _EPS and (best is None or e < best[0] - _EPS) and allowed(cand):
+            best = (e, cand)
+    if best is None or wins(ex, ctx, best[1], pace, human_left, keep, robot_left) is None:
+        return ex
+    return replace(ex, schedule=best[1])
