@@ -47,12 +47,14 @@ def test_rescheduling_is_never_slower_nor_idler_when_the_human_is_slow(case):
     cell, plan, scenario = case
     with_r = _run(cell, plan, scenario, True)
     without = _run(cell, plan, scenario, False)
-    check_invariants(cell, plan, scenario, with_r)
+    keep = keeps_human_order(cell.scheduler)
+    check_invariants(cell, plan, scenario, with_r, keep)
     assert with_r["makespan"] <= without["makespan"] + EPS
     assert with_r["idle"]["robot"] <= without["idle"]["robot"] + EPS
-    # the human's work is the same in both runs; only robot tasks moved
-    assert [e["task"] for e in with_r["timeline"] if e["agent"] == "human"] == \
-        [e["task"] for e in without["timeline"] if e["agent"] == "human"]
+    # the human's work is the same in both runs (in the same order unless the policy says)
+    human = [e["task"] for e in with_r["timeline"] if e["agent"] == "human"]
+    plain = [e["task"] for e in without["timeline"] if e["agent"] == "human"]
+    assert human == plain if keep else sorted(human) == sorted(plain)
 
 
 def _moved_slow(cell: Cell, plan: Plan, scenario: Scenario, job: dict[str, Any]) -> list[str]:
@@ -72,7 +74,7 @@ def test_rescheduling_is_never_slower_when_the_robot_is_slow_too(case):
     cell, plan, scenario = case
     with_r = _run(cell, plan, scenario, True)
     without = _run(cell, plan, scenario, False)
-    check_invariants(cell, plan, scenario, with_r)
+    check_invariants(cell, plan, scenario, with_r, keeps_human_order(cell.scheduler))
     slow_moved = _moved_slow(cell, plan, scenario, with_r)
     if not slow_moved:
         assert with_r["makespan"] <= without["makespan"] + EPS, (with_r, without)
@@ -84,5 +86,5 @@ def test_rescheduling_is_never_slower_when_the_robot_overruns_its_task_in_hand(c
     cell, plan, scenario = case
     with_r = _run(cell, plan, scenario, True)
     without = _run(cell, plan, scenario, False)
-    check_invariants(cell, plan, scenario, with_r)
+    check_invariants(cell, plan, scenario, with_r, keeps_human_order(cell.scheduler))
     assert with_r["makespan"] <= without["makespan"] + EPS, (with_r, without)
