@@ -39,9 +39,10 @@ WIN = 0.75  # … a move must win on three in four of them and lose on none
 SPREAD = 0.3  # the draws' lognormal sigma (a person's times; the study's families: 0.15-0.3)
 
 
-def chain_tails(ex: Execution, ctx: Context, pace: float) -> dict[str, float]:
+def chain_tails(ex: Execution, ctx: Context, pace: float, human_order: bool = True
+                ) -> dict[str, float]:
     """Each unfinished task's longest chain to the job's end (its own time included) over
-    the precedences and the human's order, the human's task in hand first."""
+    the precedences and (human_order) the human's order, the human's task in hand first."""
     human, robot = agent_orders(ex, ex.schedule)
     dur: dict[str, float] = {t: ctx.human_time.get(t, 0.0) * pace for t in human}
     dur.update({t: ctx.robot_time.get(t, 0.0) for t in robot})
@@ -50,7 +51,7 @@ def chain_tails(ex: Execution, ctx: Context, pace: float) -> dict[str, float]:
         for p in ctx.preds.get(t, ()):
             if p in succ:
                 succ[p].append(t)
-    for a, b in zip(human, human[1:], strict=False):
+    for a, b in zip(human, human[1:] if human_order else [], strict=False):
         succ[a].append(b)
     tail: dict[str, float] = {}
 

@@ -108,7 +108,7 @@ def reorder(ex: Execution, ctx: Context, pace: float, human_left: float, robot_l
         return ex
     s = ex.schedule
     keep = [estimated_end(ex, ctx, s, pace, human_left, k, robot_left) for k in range(DRAWS)]
-    tail = chain_tails(ex, ctx, pace)
+    tail = chain_tails(ex, ctx, pace, human_order=False)  # the order is what is chosen
     hand = handing_over(ex, ctx, tail)
     rng = random.Random(0)
     prios = [tail, hand] + [
