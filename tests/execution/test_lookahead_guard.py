@@ -1,8 +1,8 @@
 """The look-ahead guard (policy_guard.py): a robot failure must not find the human gone ahead.
 
 The cell is made for it. Plan: human [H1] then [G]; robot [R0, A] then [B]. H1 24 s (human
-only), R0 15 s and B 10 s (robot only), A 10 s either agent, G 20 s (human only); B comes
-after A. Nominal: level 1 ends at 25 s (robot), level 2 G 25-45, B 25-35: c = 45 s.
+only), R0 15 s and B 10 s (robot only), A 10 s either agent, G 20 s (human only); A comes
+after R0 and B after A. Nominal: level 1 ends at 25 s (robot), level 2 G 25-45, B 25-35: c = 45 s.
 
 The robot fails A 9.5 s in (at 24.5 s) and homes (5 s); A goes to the human.
 - plain: the human waits at the barrier from 24 s, takes A at 24.5 (24.5-34.5); level 2 from
@@ -37,7 +37,8 @@ GUARD_CELL: dict[str, Any] = {
     "tasks": {
         "H1": {"robot": {"able": False}, "human": {"time": 24, "cost": 0.4}},
         "R0": {"robot": {"time": 15, "cost": 0.1}, "human": {"able": False}},
-        "A": {"robot": {"time": 10, "cost": 0.1}, "human": {"time": 10, "cost": 0.4}},
+        "A": {"robot": {"time": 10, "cost": 0.1}, "human": {"time": 10, "cost": 0.4},
+              "after": ["R0"]},
         "G": {"robot": {"able": False}, "human": {"time": 20, "cost": 0.4}},
         "B": {"robot": {"time": 10, "cost": 0.1}, "human": {"able": False}, "after": ["A"]},
     },

@@ -86,6 +86,14 @@ def estimated_end(ex: Execution, ctx: Context, s: Schedule, pace: float, human_l
     its start's earliest (the human's in hand by monitorH, later ones at the pace; the
     robot's in hand `robot_left`, None: its nominal time); inf when the orders and the
     precedences wait on each other."""
+    end = estimated_ends(ex, ctx, s, pace, human_left, k, robot_left)
+    return math.inf if end is None else max(end.values(), default=0.0)
+
+
+def estimated_ends(ex: Execution, ctx: Context, s: Schedule, pace: float, human_left: float,
+                   k: int = 0, robot_left: float | None = None) -> dict[str, float] | None:
+    """Each task's end by `estimated_end`'s rule; None when the orders and the precedences
+    wait on each other."""
     human, robot = agent_orders(ex, s)
     dur = {t: ctx.human_time.get(t, 0.0) * pace * spread(k, t) for t in human}
     dur.update({t: ctx.robot_time.get(t, 0.0) * spread(k, t) for t in robot})
@@ -113,10 +121,10 @@ def estimated_end(ex: Execution, ctx: Context, s: Schedule, pace: float, human_l
                 stack.pop()
                 continue
             if state.get(t):
-                return math.inf  # a cycle: the robot would wait for work that waits for it
+                return None  # a cycle: the robot would wait for work that waits for it
             state[t] = 1
             stack.extend(todo)
-    return max(end.values(), default=0.0)
+    return end
 
 
 def critical_first(ex: Execution, ctx: Context, pace: float, human_left: float) -> Execution:

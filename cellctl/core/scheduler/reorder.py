@@ -22,16 +22,24 @@ precedence.
 from __future__ import annotations
 
 import random
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import replace
 
 from cellctl.core.model import Agent
-from cellctl.core.scheduler.critical import DRAWS, agent_orders, chain_tails, estimated_end, wins
+from cellctl.core.scheduler.critical import (
+    DRAWS,
+    agent_orders,
+    chain_tails,
+    estimated_end,
+    estimated_ends,
+    wins,
+)
 from cellctl.core.scheduler.execution import Context, Execution
 from cellctl.core.scheduler.schedule import Schedule
 
 TRIES = 24  # perturbed priorities tried besides the two base ones (seeded: same every run)
 JITTER = 0.3  # … each a uniform factor in 1 ± JITTER on a task's chain
+SHORTLIST = 4  # the earliest orders at nominal weighed on every draw
 _EPS = 1e-6
 
 
@@ -100,8 +108,8 @@ def with_orders(ex: Execution, human: Sequence[str], robot: Sequence[str]) -> Sc
     return Schedule(human=tuple(hl), robot=tuple(rl))
 
 
-def reorder(ex: Execution, ctx: Context, pace: float, human_left: float, robot_left: float,
-            allowed: Callable[[Schedule], bool] = lambda s: True) -> Execution:
+def reorder(ex: Execution, ctx: Context, pace: float, human_left: float, robot_left: float
+            ) -> Execution:
     """Both agents' orders replaced by the best list schedule's if it wins on the draws
     (module docstring); `ex` unchanged otherwise."""
     if ex.done:
@@ -110,20 +118,57 @@ def reorder(ex: Execution, ctx: Context, pace: float, human_left: float, robot_l
     keep = [estimated_end(ex, ctx, s, pace, human_left, k, robot_left) for k in range(DRAWS)]
     tail = chain_tails(ex, ctx, pace, human_order=False)  # the order is what is chosen
     hand = handing_over(ex, ctx, tail)
+    human, robot = agent_orders(ex, s)
+    own = {t: ctx.human_time.get(t, 0.0) * pace for t in human}
+    own.update({t: ctx.robot_time.get(t, 0.0) for t in robot})
+    # the chain after each task, the shorter task first among equal ones: what is handed
+    # over or found failing comes sooner (a tie-break of `exposure`)
+    after = {t: tail[t] - own.get(t, 0.0) * 1.001 for t in tail}
     rng = random.Random(0)
-    prios = [tail, hand] + [
+    prios = [tail, hand, after] + [
         {t: v * rng.uniform(1 - JITTER, 1 + JITTER) for t, v in base.items()}
         for _ in range(TRIES // 2) for base in (tail, hand)]
-    best: tuple[float, Schedule] | None = None
+    exposed = exposure(ex, ctx, s, pace, human_left, robot_left)
+    earlier: list[tuple[float, Schedule]] = []
+    hedges: list[tuple[float, Schedule]] = []
     seen: set[Schedule] = {s}
     for prio in prios:
         cand = with_orders(ex, *list_orders(ex, ctx, pace, human_left, robot_left, prio))
-        if cand in seen:
+        e = estimated_end(ex, ctx, cand, pace, human_left, 0, robot_left)
+        if e > keep[0] - _EPS:  # not earlier: at most the robot's order changes (a hedge)
+            cand = with_orders(ex, human, cand.robot[ex.level])
+            e = estimated_end(ex, ctx, cand, pace, human_left, 0, robot_left)
+        if cand in seen or e > keep[0] + _EPS:
             continue
         seen.add(cand)
-        e = estimated_end(ex, ctx, cand, pace, human_left, 0, robot_left)
-        if e < keep[0] - _EPS and (best is None or e < best[0] - _EPS) and allowed(cand):
-            best = (e, cand)
-    if best is None or wins(ex, ctx, best[1], pace, human_left, keep, robot_left) is None:
-        return ex
-    return replace(ex, schedule=best[1])
+        if e < keep[0] - _EPS:
+            earlier.append((e, cand))
+        else:
+            hedges.append((exposure(ex, ctx, cand, pace, human_left, robot_left), cand))
+    # of the earliest few at nominal, the one that wins on the draws with the least sum
+    picked: tuple[float, Schedule] | None = None
+    for _, cand in sorted(earlier, key=lambda x: x[0])[:SHORTLIST]:
+        ends = wins(ex, ctx, cand, pace, human_left, keep, robot_left)
+        if ends is not None and (picked is None or sum(ends) < picked[0] - _EPS):
+            picked = (sum(ends), cand)
+    if picked is not None:
+        return replace(ex, schedule=picked[1])
+    # else the robot's order that ends no later on any draw and finds a failure soonest
+    for x, cand in sorted(hedges, key=lambda x: x[0]):
+        if x >= exposed - _EPS:
+            break
+        if all(estimated_end(ex, ctx, cand, pace, human_left, k, robot_left) <= keep[k] + _EPS
+               for k in range(1, DRAWS)):
+            return replace(ex, schedule=cand)
+    return ex
+
+
+def exposure(ex: Execution, ctx: Context, s: Schedule, pace: float, human_left: float,
+             robot_left: float) -> float:
+    """The sum of the estimated ends of the robot's tasks still to start that the human could
+    take over: when a failure of one of them would be found (inf: no schedule)."""
+    end = estimated_ends(ex, ctx, s, pace, human_left, 0, robot_left)
+    if end is None:
+        return float("inf")
+    return sum(end[t] for t in agent_orders(ex, s)[1] if t != ex.robot
+               and ctx.able(Agent.HUMAN, t))
