@@ -4,17 +4,25 @@ default policy, `fill` with the look-ahead).
 With both barriers gone the plan's levels no longer pace the job, and the orders the MILP
 chose for nominal times need not serve the real ones: a slow operator's chain may make a robot
 task that waits on three of their tasks the job's end, while the plan has them do first a task
-whose successor the robot could have done at any time (measured, random/slow: plain 141.8 s,
-the plan's orders without barriers 141.8 s, the limit 130 s with the operator doing the first
-level's second task first). So when an agent is free (and the state has changed since the
-last look), the rest of the job is list-scheduled at the estimated times — the human's task in
+whose successor the robot could do at any time (measured, random/slow seed 1 shift 31: plain
+141.8 s, the plan's orders without barriers 141.8 s, the clairvoyant limit 130.0 s; these
+orders 130.1 s). So when an agent is free and something ended, started or moved since the
+last look, the rest of the job is list-scheduled at the estimated times — the human's task in
 hand by monitorH, their later tasks at the pace kept so far in the job, the robot's at
-nominal — with the longest chain first, or the chain plus the other agent's chain it frees,
-and seeded perturbations of both; the best of those
-orders replaces both agents' orders only if the job then ends earlier at nominal times than
-in the current orders, no later on any of the draws critical.py weighs and earlier on three
-in four of them (so a change that only the point estimate favours is not made). The human's
-new order is what the display shows next; a task is still only started once its
+nominal, its task in hand by what is left of it — under a few priorities (the longest chain
+over the precedences; that plus the other agent's chain it frees; the chain after the task,
+shorter tasks first) and seeded perturbations of the first two. Of the orders that end
+earliest at nominal times and in which no robot task the human could take over would, failing
+at its end, end the job later than in the current orders (or than they end), the one with the
+least sum over the draws critical.py weighs replaces both agents' orders if it ends no later
+on any draw and earlier on three in four of them (a change only the point estimate favours is
+not made). Where none ends earlier but a robot order ends no later on every draw, the one in
+which such a failure would end the job soonest (the latest, then the sum over those tasks) is
+taken, the human's order kept: a failure or overrun found early is absorbed while the
+operator has slack (measured, cell/robot seed 2: four shifts 7-17 s shorter, each within
+0.3 s of its limit; a random/robot shift whose task the human needs 49 s for, against the
+robot's 5, stays early in the robot's order: 120.1 s against plain 144.0, limit 119.9). The
+human's new order is what the display shows next; a task still starts only once its
 predecessors are finished, so a wrong estimate can make an agent wait, never break a
 precedence.
 """
@@ -122,7 +130,7 @@ def reorder(ex: Execution, ctx: Context, pace: float, human_left: float, robot_l
     own = {t: ctx.human_time.get(t, 0.0) * pace for t in human}
     own.update({t: ctx.robot_time.get(t, 0.0) for t in robot})
     # the chain after each task, the shorter task first among equal ones: what is handed
-    # over or found failing comes sooner (a tie-break of `exposure`)
+    # over or found failing comes sooner (candidates for `exposure`'s tie-break)
     after = {t: tail[t] - own.get(t, 0.0) * 1.001 for t in tail}
     rng = random.Random(0)
     prios = [tail, hand, after] + [
@@ -130,7 +138,7 @@ def reorder(ex: Execution, ctx: Context, pace: float, human_left: float, robot_l
         for _ in range(TRIES // 2) for base in (tail, hand)]
     exposed = exposure(ex, ctx, s, pace, human_left, robot_left)
     earlier: list[tuple[float, Schedule]] = []
-    hedges: list[tuple[float, Schedule]] = []
+    hedges: list[tuple[tuple[float, float], Schedule]] = []
     seen: set[Schedule] = {s}
     for prio in prios:
         cand = with_orders(ex, *list_orders(ex, ctx, pace, human_left, robot_left, prio))
@@ -145,17 +153,23 @@ def reorder(ex: Execution, ctx: Context, pace: float, human_left: float, robot_l
             earlier.append((e, cand))
         else:
             hedges.append((exposure(ex, ctx, cand, pace, human_left, robot_left), cand))
-    # of the earliest few at nominal, the one that wins on the draws with the least sum
+    # of the earliest few at nominal in which no robot task's failure would end the job later
+    # than in the current orders (or than they end), the one that wins on the draws with the
+    # least sum
+    now = failure_ends(ex, ctx, s, pace, human_left, robot_left)
+    safe = [(e, c) for e, c in earlier if all(
+        f <= max(now.get(t, 0.0), keep[0]) + _EPS
+        for t, f in failure_ends(ex, ctx, c, pace, human_left, robot_left).items())]
     picked: tuple[float, Schedule] | None = None
-    for _, cand in sorted(earlier, key=lambda x: x[0])[:SHORTLIST]:
+    for _, cand in sorted(safe, key=lambda x: x[0])[:SHORTLIST]:
         ends = wins(ex, ctx, cand, pace, human_left, keep, robot_left)
         if ends is not None and (picked is None or sum(ends) < picked[0] - _EPS):
             picked = (sum(ends), cand)
     if picked is not None:
         return replace(ex, schedule=picked[1])
-    # else the robot's order that ends no later on any draw and finds a failure soonest
+    # else the robot's order that ends no later on any draw and that a failure ends soonest
     for x, cand in sorted(hedges, key=lambda x: x[0]):
-        if x >= exposed - _EPS:
+        if x[0] > exposed[0] + _EPS or (x[0] > exposed[0] - _EPS and x[1] > exposed[1] - _EPS):
             break
         if all(estimated_end(ex, ctx, cand, pace, human_left, k, robot_left) <= keep[k] + _EPS
                for k in range(1, DRAWS)):
@@ -163,12 +177,20 @@ def reorder(ex: Execution, ctx: Context, pace: float, human_left: float, robot_l
     return ex
 
 
-def exposure(ex: Execution, ctx: Context, s: Schedule, pace: float, human_left: float,
-             robot_left: float) -> float:
-    """The sum of the estimated ends of the robot's tasks still to start that the human could
-    take over: when a failure of one of them would be found (inf: no schedule)."""
+def failure_ends(ex: Execution, ctx: Context, s: Schedule, pace: float, human_left: float,
+                 robot_left: float) -> dict[str, float]:
+    """For each robot task still to start that the human could take over: when the job would
+    end at the earliest if it failed at its end and the human then did it (at their pace), at
+    nominal (a task waiting for ever: inf)."""
     end = estimated_ends(ex, ctx, s, pace, human_left, 0, robot_left)
+    mine = [t for t in agent_orders(ex, s)[1] if t != ex.robot and ctx.able(Agent.HUMAN, t)]
     if end is None:
-        return float("inf")
-    return sum(end[t] for t in agent_orders(ex, s)[1] if t != ex.robot
-               and ctx.able(Agent.HUMAN, t))
+        return dict.fromkeys(mine, float("inf"))
+    return {t: end[t] + ctx.human_time[t] * pace for t in mine}
+
+
+def exposure(ex: Execution, ctx: Context, s: Schedule, pace: float, human_left: float,
+             robot_left: float) -> tuple[float, float]:
+    """How late a robot failure could end the job: the latest and the sum of `failure_ends`."""
+    f = failure_ends(ex, ctx, s, pace, human_left, robot_left).values()
+    return max(f, default=0.0), sum(f)
