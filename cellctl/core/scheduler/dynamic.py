@@ -151,8 +151,7 @@ def step(ex: Execution, ctx: Context, inp: ScanInputs, *, reschedule_on: bool = 
             if mode == "fill" and robot_ready:
                 ex = _went(ex, fill_wait(ex, ctx, _in_hand_left(ex, ctx, inp)), Agent.ROBOT,
                            "fill", actions)
-            held = mode == "fill" and both and _held(ex, ctx, inp, robot_ready)
-            ex, acts = _next(ex, ctx, Agent.HUMAN, not held)
+            ex, acts = _next(ex, ctx, Agent.HUMAN, True)
             actions += acts
             ex, acts = _next(ex, ctx, Agent.ROBOT, robot_ready)
             actions += acts
@@ -206,15 +205,6 @@ def _reorder(ex: Execution, ctx: Context, inp: ScanInputs, robot_ready: bool,
         else:
             ex = _went(ex, moved, agent, "reorder", actions)
     return ex
-
-
-def _held(ex: Execution, ctx: Context, inp: ScanInputs, robot_ready: bool) -> bool:
-    """The default policy's orders: the human waits a moment before their next task while a
-    robot task they could be handed, that robot work waits for, is about to end
-    (policy_guard.py, whatever the task's level)."""
-    nxt = peek(ex.schedule, Agent.HUMAN, ex.level) if ex.human is None else None
-    return nxt is not None and failure_would_wait(
-        ex, ctx, nxt, None, _robot_in_hand_left(ex, inp, robot_ready))
 
 
 def _lookahead_risky(ex: Execution, ctx: Context, inp: ScanInputs, robot_ready: bool) -> bool:

@@ -67,14 +67,12 @@ def robot_successor_waits(ex: Execution, ctx: Context, task: str) -> bool:
     return any(task in ctx.preds.get(s, frozenset()) for lv in ex.schedule.robot for s in lv)
 
 
-def failure_would_wait(ex: Execution, ctx: Context, task: str, level: int | None,
+def failure_would_wait(ex: Execution, ctx: Context, task: str, level: int,
                        robot_remaining: float) -> bool:
     """The human going ahead with `task` (of their level `level`) could hold up the robot
     after a robot failure that plain execution would have met with the human free, and
-    waiting for that robot work to end is short beside `task` (HOLD_SHARE). level None: any
-    such robot task counts (the default policy's orders, reorder.py, have no barrier to
-    compare with)."""
+    waiting for that robot work to end is short beside `task` (HOLD_SHARE)."""
     horizon = ctx.human_time.get(task, 0.0)
-    return any((level is None or li < level) and ctx.able(Agent.HUMAN, r)
-               and robot_successor_waits(ex, ctx, r) and end <= HOLD_SHARE * horizon
+    return any(li < level and ctx.able(Agent.HUMAN, r) and robot_successor_waits(ex, ctx, r)
+               and end <= HOLD_SHARE * horizon
                for r, li, end in robot_starts(ex, ctx, robot_remaining, horizon))
