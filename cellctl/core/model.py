@@ -114,7 +114,9 @@ class SchedulerConfig:
     takes its next task of a later level, in its order, as soon as it has none left in the
     level), "fill" ("ahead", and while the robot's next task waits for the human, later
     robot tasks that are ready and fit before it run first). lookahead: the human goes ahead
-    too when the robot still works in the level. rest: "real" — the job's end rest lasts as
+    too when the robot still works in the level; "fill" with it (the default) also orders both
+    agents' remaining work by a list schedule at the pace so far when the draws agree
+    (scheduler/reorder.py). rest: "real" — the job's end rest lasts as
     long as the average metrics need at the real durations; "plan" — the plan's pause (the
     job ends at its c at the earliest, the paper).
     """

@@ -5,7 +5,8 @@ the robot has nothing left in the level but earlier moves it has not started (th
 and decided again: pulled.py) and the human is still working, then `next` for each
 free agent, and the level ends when *both* agents have nothing left in it (the printed `and` is
 a misprint for `or`), the robot's T_home (pushed by an abort or a delegate) included. The
-human's order changes only through messages; Reschedule moves robot tasks only. A task starts
+human's order changes only through messages, and under the default policy (`fill` with the
+look-ahead) by its orders (reorder.py); Reschedule moves robot tasks only. A task starts
 only when its predecessors are finished, so swaps can never break a precedence — at worst an
 agent waits.
 """

@@ -169,7 +169,7 @@ class WentAhead:
     agent: Agent
     tasks: tuple[str, ...]
     level: int
-    why: str  # ahead | lookahead | fill
+    why: str  # ahead | lookahead | fill | critical | reorder
 
 
 @dataclass(frozen=True)
