@@ -29,6 +29,7 @@ precedence.
 
 from __future__ import annotations
 
+import math
 import random
 from collections.abc import Sequence
 from dataclasses import replace
@@ -130,36 +131,48 @@ def reorder(ex: Execution, ctx: Context, pace: float, human_left: float, robot_l
     own = {t: ctx.human_time.get(t, 0.0) * pace for t in human}
     own.update({t: ctx.robot_time.get(t, 0.0) for t in robot})
     # the chain after each task, the shorter task first among equal ones: what is handed
-    # over or found failing comes sooner (candidates for `exposure`'s tie-break)
+    # over or found failing comes sooner (candidates for the hedge below)
     after = {t: tail[t] - own.get(t, 0.0) * 1.001 for t in tail}
     rng = random.Random(0)
     prios = [tail, hand, after] + [
         {t: v * rng.uniform(1 - JITTER, 1 + JITTER) for t, v in base.items()}
         for _ in range(TRIES // 2) for base in (tail, hand)]
-    exposed = exposure(ex, ctx, s, pace, human_left, robot_left)
-    earlier: list[tuple[float, Schedule]] = []
+    def nominal(c: Schedule) -> tuple[float, dict[str, float]]:
+        """The job's end at nominal and each hand-over task's failure end (failure_ends)."""
+        end = estimated_ends(ex, ctx, c, pace, human_left, 0, robot_left)
+        return (math.inf, {}) if end is None else (
+            max(end.values(), default=0.0), _failures(ex, ctx, c, pace, end))
+
+    now = failure_ends(ex, ctx, s, pace, human_left, robot_left)
+    exposed = (max(now.values(), default=0.0), sum(now.values()))
+    earlier: list[tuple[float, Schedule, dict[str, float]]] = []
     hedges: list[tuple[tuple[float, float], Schedule]] = []
     seen: set[Schedule] = {s}
+    tried: set[Schedule] = set()
     for prio in prios:
         cand = with_orders(ex, *list_orders(ex, ctx, pace, human_left, robot_left, prio))
-        e = estimated_end(ex, ctx, cand, pace, human_left, 0, robot_left)
+        if cand in tried:
+            continue
+        tried.add(cand)
+        e, fails = nominal(cand)
         if e > keep[0] - _EPS:  # not earlier: at most the robot's order changes (a hedge)
             cand = with_orders(ex, human, cand.robot[ex.level])
-            e = estimated_end(ex, ctx, cand, pace, human_left, 0, robot_left)
+            if cand in seen:
+                continue
+            e, fails = nominal(cand)
         if cand in seen or e > keep[0] + _EPS:
             continue
         seen.add(cand)
         if e < keep[0] - _EPS:
-            earlier.append((e, cand))
+            earlier.append((e, cand, fails))
         else:
-            hedges.append((exposure(ex, ctx, cand, pace, human_left, robot_left), cand))
+            f = fails.values()
+            hedges.append(((max(f, default=0.0), sum(f)), cand))
     # of the earliest few at nominal in which no robot task's failure would end the job later
     # than in the current orders (or than they end), the one that wins on the draws with the
     # least sum
-    now = failure_ends(ex, ctx, s, pace, human_left, robot_left)
-    safe = [(e, c) for e, c in earlier if all(
-        f <= max(now.get(t, 0.0), keep[0]) + _EPS
-        for t, f in failure_ends(ex, ctx, c, pace, human_left, robot_left).items())]
+    safe = [(e, c) for e, c, fails in earlier
+            if all(f <= max(now.get(t, 0.0), keep[0]) + _EPS for t, f in fails.items())]
     picked: tuple[float, Schedule] | None = None
     for _, cand in sorted(safe, key=lambda x: x[0])[:SHORTLIST]:
         ends = wins(ex, ctx, cand, pace, human_left, keep, robot_left)
@@ -183,14 +196,15 @@ def failure_ends(ex: Execution, ctx: Context, s: Schedule, pace: float, human_le
     end at the earliest if it failed at its end and the human then did it (at their pace), at
     nominal (a task waiting for ever: inf)."""
     end = estimated_ends(ex, ctx, s, pace, human_left, 0, robot_left)
-    mine = [t for t in agent_orders(ex, s)[1] if t != ex.robot and ctx.able(Agent.HUMAN, t)]
     if end is None:
-        return dict.fromkeys(mine, float("inf"))
-    return {t: end[t] + ctx.human_time[t] * pace for t in mine}
+        return {t: math.inf for t in _hand_over(ex, ctx, s)}
+    return _failures(ex, ctx, s, pace, end)
 
 
-def exposure(ex: Execution, ctx: Context, s: Schedule, pace: float, human_left: float,
-             robot_left: float) -> tuple[float, float]:
-    """How late a robot failure could end the job: the latest and the sum of `failure_ends`."""
-    f = failure_ends(ex, ctx, s, pace, human_left, robot_left).values()
-    return max(f, default=0.0), sum(f)
+def _hand_over(ex: Execution, ctx: Context, s: Schedule) -> list[str]:
+    return [t for t in agent_orders(ex, s)[1] if t != ex.robot and ctx.able(Agent.HUMAN, t)]
+
+
+def _failures(ex: Execution, ctx: Context, s: Schedule, pace: float, end: dict[str, float]
+              ) -> dict[str, float]:
+    return {t: end[t] + ctx.human_time[t] * pace for t in _hand_over(ex, ctx, s)}
