@@ -124,3 +124,23 @@ def test_the_guard_reads_only_what_the_plain_barrier_would_wait_for():
     later = Execution(schedule=from_lists([[], ["G"]], [[], []]), level=0, robot="B",
                       finished=frozenset({"H1", "R0", "A"}), ahead_from=(("B", 1),))
     assert not failure_would_wait(later, ctx, "G", 1, 10.0)
+
+
+def test_under_the_default_orders_the_guard_reads_the_plan_levels():
+    """The default's orders (reorder.py) put every task in the current level; the human's G
+    came from plan level 2 and the robot's A, in hand with 1 s left, from level 1: taking G
+    is going ahead, so the human waits; with 5 s left, or G of A's own level, they do not."""
+    from cellctl.core.scheduler import dynamic
+    from cellctl.core.scheduler.dynamic import ScanInputs
+
+    cell = _cell()
+    ctx = context(cell, "J")
+    ex = Execution(schedule=from_lists([["G"]], [["B"]]), robot="A",
+                   finished=frozenset({"H1", "R0"}),
+                   plan_levels=(("G", 1), ("A", 0), ("B", 1)))
+    assert dynamic._held(ex, ctx, ScanInputs(robot_remaining=1.0), True)
+    assert not dynamic._held(ex, ctx, ScanInputs(robot_remaining=5.0), True)
+    same = replace(ex, plan_levels=(("G", 0), ("A", 0), ("B", 1)))
+    assert not dynamic._held(same, ctx, ScanInputs(robot_remaining=1.0), True)
+    assert not dynamic._held(replace(ex, plan_levels=()), ctx,
+                             ScanInputs(robot_remaining=1.0), True)  # the plan's levels

@@ -13,6 +13,7 @@ agent waits.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
 from cellctl.core.levels import level_number
@@ -34,7 +35,11 @@ from cellctl.core.scheduler.execution import (
     Rescheduled,
     WentAhead,
 )
-from cellctl.core.scheduler.policy_guard import failure_would_wait
+from cellctl.core.scheduler.policy_guard import (
+    HOLD_SHARE,
+    failure_would_wait,
+    robot_successor_waits,
+)
 from cellctl.core.scheduler.pulled import pull, started, unpull, waits_for_moves
 from cellctl.core.scheduler.reorder import reorder
 from cellctl.core.scheduler.reschedule import candidates, reschedule, residual_time, window
@@ -152,7 +157,8 @@ def step(ex: Execution, ctx: Context, inp: ScanInputs, *, reschedule_on: bool = 
             if mode == "fill" and robot_ready:
                 ex = _went(ex, fill_wait(ex, ctx, _in_hand_left(ex, ctx, inp)), Agent.ROBOT,
                            "fill", actions)
-            ex, acts = _next(ex, ctx, Agent.HUMAN, True)
+            held = mode == "fill" and both and _held(ex, ctx, inp, robot_ready)
+            ex, acts = _next(ex, ctx, Agent.HUMAN, not held)
             actions += acts
             ex, acts = _next(ex, ctx, Agent.ROBOT, robot_ready)
             actions += acts
@@ -199,6 +205,10 @@ def _reorder(ex: Execution, ctx: Context, inp: ScanInputs, robot_ready: bool,
     new = reorder(ex, ctx, min(hi, max(lo, inp.human_pace)), _in_hand_left(ex, ctx, inp), rem)
     if new is ex:
         return replace(ex, decided_orders=key)
+    known = dict(ex.plan_levels)
+    ex = replace(ex, plan_levels=ex.plan_levels + tuple(
+        (t, li) for agent in Agent for li in range(ex.level, ex.schedule.n_levels)
+        for t in ex.schedule.level(agent, li) if t not in known))
     for agent in Agent:
         moved = replace(ex, schedule=ex.schedule.with_levels(agent, new.schedule.of(agent)))
         if set(moved.schedule.level(agent, ex.level)) <= set(ex.schedule.level(agent, ex.level)):
@@ -206,6 +216,23 @@ def _reorder(ex: Execution, ctx: Context, inp: ScanInputs, robot_ready: bool,
         else:
             ex = _went(ex, moved, agent, "reorder", actions)
     return ex
+
+
+def _held(ex: Execution, ctx: Context, inp: ScanInputs, robot_ready: bool) -> bool:
+    """The look-ahead's guard under the default's orders (reorder.py): the human's next task
+    came from a later plan level than the robot's task in hand, so taking it is going ahead,
+    and policy_guard.py's rule holds them while that task is about to end."""
+    if ex.human is not None or ex.robot is None or not ex.plan_levels:
+        return False
+    nxt = peek(ex.schedule, Agent.HUMAN, ex.level)
+    levels = dict(ex.plan_levels)
+    if nxt is None or nxt not in levels:
+        return False
+    rem = _robot_in_hand_left(ex, inp, robot_ready)
+    robot_level = dict(ex.ahead_from).get(ex.robot, levels.get(ex.robot, ex.level))
+    return (robot_level < levels[nxt] and math.isfinite(rem)
+            and ctx.able(Agent.HUMAN, ex.robot) and robot_successor_waits(ex, ctx, ex.robot)
+            and rem <= HOLD_SHARE * ctx.human_time.get(nxt, 0.0))
 
 
 def _lookahead_risky(ex: Execution, ctx: Context, inp: ScanInputs, robot_ready: bool) -> bool:

@@ -86,6 +86,8 @@ class Execution:
     # looked for in without a move (critical.py: decided again only when one of them changes)
     decided: tuple[object, ...] = ()
     decided_orders: tuple[object, ...] = ()  # the same for both agents' orders (reorder.py)
+    # the plan level each task waited in before the default's orders put it in this one
+    plan_levels: tuple[tuple[str, int], ...] = ()
 
     def in_hand(self, agent: Agent) -> str | None:
         return self.human if agent is Agent.HUMAN else self.robot
