@@ -26,10 +26,10 @@ with rest "real", 40 random cells a seed): held for any such task, the human los
 random/slow 11-19 points of the limit's gap (seed 1: 36 % closed against 55 % with no
 guard); with no guard one random/robot shift of 120 came out 8.9 % longer than plain (seed 2:
 a 1-s wait for the robot's task against a 17-s G); at a share of 0.1 the first is nearly all
-won back (54 %) and the second held (no shift more than 0.9 % longer). Those figures are
-from before the default's orders (reorder.py): once they have put the human's next task in
-their current level, this guard, which watches a move across the barrier, no longer sees it
-(the hold-out seed 2's random/robot shift 16 is +8.9 % again; README, the study).
+won back (54 %) and the second held (no shift more than 0.9 % longer). Under the default's
+orders (reorder.py) every task waits in the current level, so dynamic.py keeps the plan level
+each came from and applies the same rule, on the robot's task in hand, before the human
+starts a task of a later plan level (without it that random/robot shift was +8.9 % again).
 """
 
 from __future__ import annotations
