@@ -5,13 +5,15 @@ the robot has nothing left in the level but earlier moves it has not started (th
 and decided again: pulled.py) and the human is still working, then `next` for each
 free agent, and the level ends when *both* agents have nothing left in it (the printed `and` is
 a misprint for `or`), the robot's T_home (pushed by an abort or a delegate) included. The
-human's order changes only through messages; Reschedule moves robot tasks only. A task starts
+human's order changes only through messages, and under the default policy (`fill` with the
+look-ahead) by its orders (reorder.py); Reschedule moves robot tasks only. A task starts
 only when its predecessors are finished, so swaps can never break a precedence — at worst an
 agent waits.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
 from cellctl.core.levels import level_number
@@ -33,8 +35,13 @@ from cellctl.core.scheduler.execution import (
     Rescheduled,
     WentAhead,
 )
-from cellctl.core.scheduler.policy_guard import failure_would_wait
+from cellctl.core.scheduler.policy_guard import (
+    HOLD_SHARE,
+    failure_would_wait,
+    robot_successor_waits,
+)
 from cellctl.core.scheduler.pulled import pull, started, unpull, waits_for_moves
+from cellctl.core.scheduler.reorder import reorder
 from cellctl.core.scheduler.reschedule import candidates, reschedule, residual_time, window
 from cellctl.core.scheduler.schedule import next_task, peek
 
@@ -139,6 +146,8 @@ def step(ex: Execution, ctx: Context, inp: ScanInputs, *, reschedule_on: bool = 
                                None if both else robot_left(ex, ctx, inp, robot_ready))
                 if new is not ex and not _lookahead_risky(ex, ctx, inp, robot_ready):
                     ex = _went(ex, new, Agent.HUMAN, "lookahead", actions)
+            if mode == "fill" and both:
+                ex = _reorder(ex, ctx, inp, robot_ready, actions)
             if ahead and robot_ready:
                 ex = _went(ex, go_ahead(ex, ctx, Agent.ROBOT,
                                         None if both else t_res(ex, ctx, inp)),
@@ -148,7 +157,8 @@ def step(ex: Execution, ctx: Context, inp: ScanInputs, *, reschedule_on: bool = 
             if mode == "fill" and robot_ready:
                 ex = _went(ex, fill_wait(ex, ctx, _in_hand_left(ex, ctx, inp)), Agent.ROBOT,
                            "fill", actions)
-            ex, acts = _next(ex, ctx, Agent.HUMAN, True)
+            held = mode == "fill" and both and _held(ex, ctx, inp, robot_ready)
+            ex, acts = _next(ex, ctx, Agent.HUMAN, not held)
             actions += acts
             ex, acts = _next(ex, ctx, Agent.ROBOT, robot_ready)
             actions += acts
@@ -179,6 +189,50 @@ def _critical(ex: Execution, ctx: Context, inp: ScanInputs, actions: list[Action
     if set(new.schedule.level(Agent.ROBOT, ex.level)) <= before:
         return new  # an order within the level: nothing went ahead
     return _went(ex, new, Agent.ROBOT, "critical", actions)
+
+
+def _reorder(ex: Execution, ctx: Context, inp: ScanInputs, robot_ready: bool,
+             actions: list[Action]) -> Execution:
+    """Both agents' orders by a list schedule at the pace so far (reorder.py), looked at when
+    an agent is free and something ended, started or moved since the last look; the tasks it
+    brings into the level went ahead."""
+    key = (ex.level, ex.schedule, ex.finished, ex.human, ex.robot)
+    free = ex.human is None or (ex.robot is None and robot_ready)
+    if not free or ex.decided_orders == key:
+        return ex
+    lo, hi = PACE_LIMITS
+    rem = _robot_in_hand_left(ex, inp, robot_ready) if ex.robot is not None else 0.0
+    new = reorder(ex, ctx, min(hi, max(lo, inp.human_pace)), _in_hand_left(ex, ctx, inp), rem)
+    if new is ex:
+        return replace(ex, decided_orders=key)
+    known = dict(ex.plan_levels)
+    ex = replace(ex, plan_levels=ex.plan_levels + tuple(
+        (t, li) for agent in Agent for li in range(ex.level, ex.schedule.n_levels)
+        for t in ex.schedule.level(agent, li) if t not in known))
+    for agent in Agent:
+        moved = replace(ex, schedule=ex.schedule.with_levels(agent, new.schedule.of(agent)))
+        if set(moved.schedule.level(agent, ex.level)) <= set(ex.schedule.level(agent, ex.level)):
+            ex = moved  # an order within the level: nothing went ahead
+        else:
+            ex = _went(ex, moved, agent, "reorder", actions)
+    return ex
+
+
+def _held(ex: Execution, ctx: Context, inp: ScanInputs, robot_ready: bool) -> bool:
+    """The look-ahead's guard under the default's orders (reorder.py): the human's next task
+    came from a later plan level than the robot's task in hand, so taking it is going ahead,
+    and policy_guard.py's rule holds them while that task is about to end."""
+    if ex.human is not None or ex.robot is None or not ex.plan_levels:
+        return False
+    nxt = peek(ex.schedule, Agent.HUMAN, ex.level)
+    levels = dict(ex.plan_levels)
+    if nxt is None or nxt not in levels:
+        return False
+    rem = _robot_in_hand_left(ex, inp, robot_ready)
+    robot_level = dict(ex.ahead_from).get(ex.robot, levels.get(ex.robot, ex.level))
+    return (robot_level < levels[nxt] and math.isfinite(rem)
+            and ctx.able(Agent.HUMAN, ex.robot) and robot_successor_waits(ex, ctx, ex.robot)
+            and rem <= HOLD_SHARE * ctx.human_time.get(nxt, 0.0))
 
 
 def _lookahead_risky(ex: Execution, ctx: Context, inp: ScanInputs, robot_ready: bool) -> bool:
