@@ -99,3 +99,25 @@ def test_a_simulated_job_ends_when_the_hand_worked_orders_say(plan_of, policy, m
         first = min((e for e in job["timeline"] if e["agent"] == "human"),
                     key=lambda e: e["start"])
         assert first["task"] == "B"
+
+
+def test_a_job_with_more_tasks_left_than_the_cap_keeps_its_orders():
+    """The reorder runs on the scan thread and its cost grows with the square of the tasks
+    left: above `REORDER_MAX_TASKS` the orders stay as the rules make them. The helping case
+    above, with robot-only fillers after X, starts A as the plan says; with the fillers cut
+    to the cap it starts B again."""
+    from cellctl.core.scheduler.dynamic import REORDER_MAX_TASKS
+
+    def padded(n: int) -> tuple[Context, Execution]:
+        fill = [f"F{k}" for k in range(n)]
+        ctx = replace(HELPS, tasks=HELPS.tasks | set(fill),
+                      robot_time=HELPS.robot_time | {f: 1.0 for f in fill})
+        return ctx, Execution(schedule=from_lists([["A", "B"], []], [[], ["X", *fill]]))
+
+    policy = SchedulerConfig("fill", True)
+    ctx, ex = padded(REORDER_MAX_TASKS - 3 + 1)  # one task over the cap
+    new, _ = step(ex, ctx, ScanInputs(), policy=policy)
+    assert new.human == "A"
+    ctx, ex = padded(REORDER_MAX_TASKS - 3)  # at the cap
+    new, _ = step(ex, ctx, ScanInputs(), policy=policy)
+    assert new.human == "B"

@@ -63,6 +63,10 @@ PAPER = SchedulerConfig("paper", False)  # Alg. 2 as printed (the default is the
 WINDOWED = ("paper", "scaled")  # the policies that run Alg. 2's window and fill
 AHEAD = ("ahead", "fill")  # the policies that take the robot ahead in its order
 PACE_LIMITS = (0.5, 3.0)  # "scaled": a pace outside these is a mistake, not a speed
+# the default's reorder (reorder.py) runs on the scan thread: a call took a median 1.7 ms and
+# at most 6 ms with 10 tasks left, 6.7 / 21 ms with 30 and 15 / 54 ms with 50 (the scan's
+# period is 10 ms), so above this many tasks left the orders stay as the rules made them
+REORDER_MAX_TASKS = 12
 
 
 def _in_hand_left(ex: Execution, ctx: Context, inp: ScanInputs) -> float:
@@ -200,6 +204,8 @@ def _reorder(ex: Execution, ctx: Context, inp: ScanInputs, robot_ready: bool,
     free = ex.human is None or (ex.robot is None and robot_ready)
     if not free or ex.decided_orders == key:
         return ex
+    if _tasks_left(ex) > REORDER_MAX_TASKS:
+        return replace(ex, decided_orders=key)  # the search would not fit in a scan
     lo, hi = PACE_LIMITS
     rem = _robot_in_hand_left(ex, inp, robot_ready) if ex.robot is not None else 0.0
     new = reorder(ex, ctx, min(hi, max(lo, inp.human_pace)), _in_hand_left(ex, ctx, inp), rem)
@@ -216,6 +222,13 @@ def _reorder(ex: Execution, ctx: Context, inp: ScanInputs, robot_ready: bool,
         else:
             ex = _went(ex, moved, agent, "reorder", actions)
     return ex
+
+
+def _tasks_left(ex: Execution) -> int:
+    """The job's tasks not yet finished, in this level and the later ones."""
+    return sum(t not in ex.finished for agent in Agent
+               for li in range(ex.level, ex.schedule.n_levels)
+               for t in ex.schedule.level(agent, li))
 
 
 def _held(ex: Execution, ctx: Context, inp: ScanInputs, robot_ready: bool) -> bool:
