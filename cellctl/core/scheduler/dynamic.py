@@ -65,8 +65,9 @@ AHEAD = ("ahead", "fill")  # the policies that take the robot ahead in its order
 PACE_LIMITS = (0.5, 3.0)  # "scaled": a pace outside these is a mistake, not a speed
 # the default's reorder (reorder.py) runs on the scan thread: a call took a median 1.7 ms and
 # at most 6 ms with 10 tasks left, 6.7 / 21 ms with 30 and 15 / 54 ms with 50 (the scan's
-# period is 10 ms), so above this many tasks left the orders stay as the rules made them
-REORDER_MAX_TASKS = 12
+# period is 10 ms), so above this many tasks left (the study's random cells have 10-20) the
+# orders stay as the rules made them
+REORDER_MAX_TASKS = 20
 
 
 def _in_hand_left(ex: Execution, ctx: Context, inp: ScanInputs) -> float:
