@@ -70,22 +70,36 @@ def list_orders(ex: Execution, ctx: Context, pace: float, human_left: float,
             end[t] = free[agent] = left
             out[agent].append(t)
     todo = [t for t in human + robot if t not in end]
-    while todo:
+    # the ready tasks kept as their predecessors end (this runs on the scan thread: see
+    # dynamic.REORDER_MAX_TASKS); the key ends in the task's rank, so the pick is unique
+    preds = {t: [p for p in ctx.preds.get(t, ()) if p in mine] for t in todo}
+    tie = {t: (-priority.get(t, 0.0), rank[t]) for t in todo}
+    waiting = {t: sum(p not in end for p in preds[t]) for t in todo}
+    succ: dict[str, list[str]] = {}
+    for t in todo:
+        for p in preds[t]:
+            if p not in end:
+                succ.setdefault(p, []).append(t)
+    # a ready task's predecessors have all ended: the earliest it may start, but for its agent
+    ready = {t: max((end[p] for p in preds[t]), default=0.0) for t in todo if not waiting[t]}
+    while ready:
         best: tuple[float, float, int] | None = None
         pick = todo[0]
-        for t in todo:
-            ps = [p for p in ctx.preds.get(t, ()) if p in mine]
-            if any(p not in end for p in ps):
-                continue
-            start = max([free[mine[t]], *(end[p] for p in ps)])
-            key = (start, -priority.get(t, 0.0), rank[t])
+        for t, at in ready.items():
+            f = free[mine[t]]
+            key = (f if f > at else at, *tie[t])
             if best is None or key < best:
                 best, pick = key, t
-        if best is None:
-            break  # the rest waits on work outside the job's orders: keep them as they are
+        assert best is not None
         end[pick] = free[mine[pick]] = best[0] + dur[pick]
         out[mine[pick]].append(pick)
         todo.remove(pick)
+        del ready[pick]
+        for n in succ.get(pick, ()):
+            waiting[n] -= 1
+            if not waiting[n]:
+                ready[n] = max(end[p] for p in preds[n])
+    # what is left waits on work outside the job's orders: kept as it is
     for t in todo:
         out[mine[t]].append(t)
     return out[Agent.HUMAN], out[Agent.ROBOT]
