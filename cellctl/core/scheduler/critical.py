@@ -66,10 +66,19 @@ def chain_tails(ex: Execution, ctx: Context, pace: float, human_order: bool = Tr
 
 
 def agent_orders(ex: Execution, s: Schedule) -> tuple[list[str], list[str]]:
-    human = ([ex.human] if ex.human is not None else []) + [
-        t for li in range(ex.level, s.n_levels) for t in s.level(Agent.HUMAN, li)]
-    robot = ([ex.robot] if ex.robot is not None else []) + [
-        t for li in range(ex.level, s.n_levels) for t in s.level(Agent.ROBOT, li)]
+    """Each agent's order from now: the task in hand, then the rest level by level (kept
+    for the last few schedules: the estimates ask for the same ones many times a scan)."""
+    human, robot = _orders(ex.level, ex.human, ex.robot, s)
+    return list(human), list(robot)
+
+
+@functools.lru_cache(maxsize=512)
+def _orders(level: int, in_human: str | None, in_robot: str | None, s: Schedule
+            ) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    human = ((in_human,) if in_human is not None else ()) + tuple(
+        t for li in range(level, s.n_levels) for t in s.level(Agent.HUMAN, li))
+    robot = ((in_robot,) if in_robot is not None else ()) + tuple(
+        t for li in range(level, s.n_levels) for t in s.level(Agent.ROBOT, li))
     return human, robot
 
 
