@@ -63,10 +63,11 @@ PAPER = SchedulerConfig("paper", False)  # Alg. 2 as printed (the default is the
 WINDOWED = ("paper", "scaled")  # the policies that run Alg. 2's window and fill
 AHEAD = ("ahead", "fill")  # the policies that take the robot ahead in its order
 PACE_LIMITS = (0.5, 3.0)  # "scaled": a pace outside these is a mistake, not a speed
-# the default's reorder (reorder.py) runs on the scan thread: a call took a median 1.7 ms
-# and at most 6 ms with 10 tasks left, 3.4 / 16 ms with 20, 6.7 / 21 ms with 30 and
-# 15 / 54 ms with 50 (the scan's period is 10 ms), so above this many tasks left (the
-# study's random cells have 10-20) the orders stay as the rules made them
+# the default's reorder (reorder.py) runs on the scan thread: a call took a median 1.2 ms
+# and at most 3 ms with 10 tasks left, 1.3 / 15 ms with 20 (a job's first, its draws not yet
+# cached), and uncapped 6.7 / 21 ms with 30 and 15 / 54 ms with 50 (the scan's period is
+# 10 ms), so above this many tasks left (the study's random cells have 10-20) the orders
+# stay as the rules made them
 REORDER_MAX_TASKS = 20
 
 
