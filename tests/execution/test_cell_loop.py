@@ -11,7 +11,7 @@ import structlog
 from structlog.testing import capture_logs
 
 from cellctl.core.cellfile import parse_cell
-from cellctl.core.model import Agent
+from cellctl.core.model import Agent, SchedulerConfig
 from cellctl.core.scheduler.dynamic import ScanInputs
 from cellctl.core.scheduler.execution import Message
 from cellctl.runtime.sim.simulate import fixed_planner, simulate
@@ -67,8 +67,10 @@ def test_the_plans_pause_is_the_rest_state_and_the_job_ends_at_c(paper_cell, pap
 
 
 def test_a_scheduler_fault_is_the_fail_trigger_out_of_the_level(small_cell, plan_of):
-    """R1 only the robot can do: its delegate (a failed task) is refused and the cell stops."""
-    chart = CellChart(small_cell)
+    """R1 only the robot can do: its delegate (a failed task) is refused and the cell stops.
+    Under the paper's Reschedule, so that the robot holds R1, its plan's first task (the
+    default may take another first: its critical task)."""
+    chart = CellChart(dataclasses.replace(small_cell, scheduler=SchedulerConfig("paper", False)))
     plan = plan_of(small_cell, "J", [["H1"]], [["R1", "A", "B"]])
 
     def run() -> None:
