@@ -192,7 +192,6 @@ def wins(ex: Execution, ctx: Context, moved: Schedule, pace: float, human_left: 
     return ends
 
 
-def _to_front(s: Schedule, level: int, li: int, task: str, agent: Agent = Agent.ROBOT
-              ) -> Schedule:
-    s = s.with_level(agent, li, tuple(t for t in s.level(agent, li) if t != task))
-    return s.with_level(agent, level, (task,) + s.level(agent, level))
+def _to_front(s: Schedule, level: int, li: int, task: str) -> Schedule:
+    s = s.with_level(Agent.ROBOT, li, tuple(t for t in s.level(Agent.ROBOT, li) if t != task))
+    return s.with_level(Agent.ROBOT, level, (task,) + s.level(Agent.ROBOT, level))

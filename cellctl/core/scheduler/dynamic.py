@@ -35,11 +35,7 @@ from cellctl.core.scheduler.execution import (
     Rescheduled,
     WentAhead,
 )
-from cellctl.core.scheduler.policy_guard import (
-    HOLD_SHARE,
-    failure_would_wait,
-    robot_successor_waits,
-)
+from cellctl.core.scheduler.policy_guard import failure_would_wait, holds
 from cellctl.core.scheduler.pulled import pull, started, unpull, waits_for_moves
 from cellctl.core.scheduler.reorder import reorder
 from cellctl.core.scheduler.reschedule import candidates, reschedule, residual_time, window
@@ -245,9 +241,7 @@ def _held(ex: Execution, ctx: Context, inp: ScanInputs, robot_ready: bool) -> bo
         return False
     rem = _robot_in_hand_left(ex, inp, robot_ready)
     robot_level = dict(ex.ahead_from).get(ex.robot, levels.get(ex.robot, ex.level))
-    return (robot_level < levels[nxt] and math.isfinite(rem)
-            and ctx.able(Agent.HUMAN, ex.robot) and robot_successor_waits(ex, ctx, ex.robot)
-            and rem <= HOLD_SHARE * ctx.human_time.get(nxt, 0.0))
+    return math.isfinite(rem) and holds(ex, ctx, ex.robot, robot_level, nxt, levels[nxt], rem)
 
 
 def _lookahead_risky(ex: Execution, ctx: Context, inp: ScanInputs, robot_ready: bool) -> bool:

@@ -76,6 +76,15 @@ def failure_would_wait(ex: Execution, ctx: Context, task: str, level: int,
     after a robot failure that plain execution would have met with the human free, and
     waiting for that robot work to end is short beside `task` (HOLD_SHARE)."""
     horizon = ctx.human_time.get(task, 0.0)
-    return any(li < level and ctx.able(Agent.HUMAN, r) and robot_successor_waits(ex, ctx, r)
-               and end <= HOLD_SHARE * horizon
+    return any(holds(ex, ctx, r, li, task, level, end)
                for r, li, end in robot_starts(ex, ctx, robot_remaining, horizon))
+
+
+def holds(ex: Execution, ctx: Context, robot_task: str, robot_level: int, task: str,
+          level: int, end: float) -> bool:
+    """The rule for one robot task (of plan level `robot_level`, ending `end` s from now):
+    the human's `task` of the later level `level` waits for it — the robot's failure would
+    be handed back to a human already gone ahead, and the wait is short (HOLD_SHARE)."""
+    return (robot_level < level and ctx.able(Agent.HUMAN, robot_task)
+            and robot_successor_waits(ex, ctx, robot_task)
+            and end <= HOLD_SHARE * ctx.human_time.get(task, 0.0))
