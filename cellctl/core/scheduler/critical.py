@@ -30,6 +30,7 @@ import random
 from dataclasses import replace
 
 from cellctl.core.model import Agent
+from cellctl.core.scheduler import failure
 from cellctl.core.scheduler.execution import Context, Execution
 from cellctl.core.scheduler.schedule import Schedule, blocked_task
 
@@ -150,6 +151,8 @@ def critical_first(ex: Execution, ctx: Context, pace: float, human_left: float) 
         return ex
     tail = chain_tails(ex, ctx, pace)
     keep = [estimated_end(ex, ctx, s, pace, human_left, k) for k in range(DRAWS)]
+    after = _after(ex, ctx, pace)
+    now = _failure_ends(ex, ctx, s, pace, human_left, after)
     in_hand = [t for t in (ex.human, ex.robot) if t is not None]
     first = s.level(Agent.ROBOT, ex.level)[:1]
     best: tuple[float, float, int] | None = None
@@ -161,10 +164,12 @@ def critical_first(ex: Execution, ctx: Context, pace: float, human_left: float) 
             if (t,) == first or ctx.preds.get(t, frozenset()) & waiting:
                 continue  # already first, or waits for the robot's own work
             moved = _to_front(s, ex.level, li, t)
+            fails = _failure_ends(ex, ctx, moved, pace, human_left, after)
             ends = []
             for d in range(DRAWS):  # earlier at nominal, never later on a draw
                 e = estimated_end(ex, ctx, moved, pace, human_left, d)
-                if e > keep[d] - (_EPS if d == 0 else -_EPS):
+                if e > keep[d] - (_EPS if d == 0 else -_EPS) or (
+                        d == 0 and not failure.safe(fails, now, keep[0], e)):
                     break
                 ends.append(e)
             else:
@@ -177,17 +182,36 @@ def critical_first(ex: Execution, ctx: Context, pace: float, human_left: float) 
     return ex if chosen is None else replace(ex, schedule=chosen)
 
 
+def _after(ex: Execution, ctx: Context, pace: float) -> dict[str, float]:
+    """Each task's longest chain of successors over the precedences (failure.py)."""
+    tail = chain_tails(ex, ctx, pace, human_order=False)
+    human, robot = agent_orders(ex, ex.schedule)
+    own = {t: ctx.human_time.get(t, 0.0) * pace for t in human}
+    own.update({t: ctx.robot_time.get(t, 0.0) for t in robot})
+    return {t: v - own.get(t, 0.0) for t, v in tail.items()}
+
+
+def _failure_ends(ex: Execution, ctx: Context, s: Schedule, pace: float, human_left: float,
+                  after: dict[str, float]) -> dict[str, float]:
+    end = estimated_ends(ex, ctx, s, pace, human_left)
+    human, robot = agent_orders(ex, s)
+    if end is None:
+        return {t: math.inf for t in failure.hand_over(ex, ctx, robot)}
+    return failure.failure_ends(ex, ctx, human, robot, pace, end, after)
+
+
 def wins(ex: Execution, ctx: Context, moved: Schedule, pace: float, human_left: float,
-         keep: list[float], robot_left: float | None = None) -> list[float] | None:
+         keep: list[float], robot_left: float | None = None, share: float = WIN
+         ) -> list[float] | None:
     """The estimated ends with `moved` on every draw if it wins (earlier at nominal, never
-    later on a draw, earlier on WIN of them), else None."""
+    later on a draw, earlier on `share` of them), else None."""
     ends = []
     for d in range(DRAWS):
         e = estimated_end(ex, ctx, moved, pace, human_left, d, robot_left)
         if e > keep[d] - (_EPS if d == 0 else -_EPS):
             return None
         ends.append(e)
-    if sum(e < kd - _EPS for e, kd in zip(ends, keep, strict=True)) < WIN * DRAWS:
+    if sum(e < kd - _EPS for e, kd in zip(ends, keep, strict=True)) < share * DRAWS:
         return None
     return ends
 

@@ -43,11 +43,14 @@ from cellctl.core.scheduler.critical import (
     estimated_ends,
     wins,
 )
+from cellctl.core.scheduler import failure
 from cellctl.core.scheduler.execution import Context, Execution
+from cellctl.core.scheduler.failure import hand_over
 from cellctl.core.scheduler.schedule import Schedule
 
 TRIES = 24  # perturbed priorities tried besides the two base ones (seeded: same every run)
 JITTER = 0.3  # … each a uniform factor in 1 ± JITTER on a task's chain
+WIN = 0.0  # the share of draws on which a new order must end earlier (none later)
 SHORTLIST = 4  # the earliest orders at nominal weighed on every draw
 _EPS = 1e-6
 
@@ -146,6 +149,7 @@ def reorder(ex: Execution, ctx: Context, pace: float, human_left: float, robot_l
     own.update({t: ctx.robot_time.get(t, 0.0) for t in robot})
     # the chain after each task, the shorter task first among equal ones: what is handed
     # over or found failing comes sooner (candidates for the hedge below)
+    succ = {t: tail[t] - own.get(t, 0.0) for t in tail}  # the chain after each task
     after = {t: tail[t] - own.get(t, 0.0) * 1.001 for t in tail}
     rng = random.Random(0)
     prios = [tail, hand, after] + [
@@ -155,9 +159,10 @@ def reorder(ex: Execution, ctx: Context, pace: float, human_left: float, robot_l
         """The job's end at nominal and each hand-over task's failure end (failure_ends)."""
         end = estimated_ends(ex, ctx, c, pace, human_left, 0, robot_left)
         return (math.inf, {}) if end is None else (
-            max(end.values(), default=0.0), _failures(ex, ctx, c, pace, end))
+            max(end.values(), default=0.0),
+            failure.failure_ends(ex, ctx, *agent_orders(ex, c), pace, end, succ))
 
-    now = failure_ends(ex, ctx, s, pace, human_left, robot_left)
+    now = failure_ends(ex, ctx, s, pace, human_left, robot_left, succ)
     exposed = (max(now.values(), default=0.0), sum(now.values()))
     earlier: list[tuple[float, Schedule, dict[str, float]]] = []
     hedges: list[tuple[tuple[float, float], Schedule]] = []
@@ -185,11 +190,10 @@ def reorder(ex: Execution, ctx: Context, pace: float, human_left: float, robot_l
     # of the earliest few at nominal in which no robot task's failure would end the job later
     # than in the current orders (or than they end), the one that wins on the draws with the
     # least sum
-    safe = [(e, c) for e, c, fails in earlier
-            if all(f <= max(now.get(t, 0.0), keep[0]) + _EPS for t, f in fails.items())]
+    safe = [(e, c) for e, c, fails in earlier if failure.safe(fails, now, keep[0], e)]
     picked: tuple[float, Schedule] | None = None
     for _, cand in sorted(safe, key=lambda x: x[0])[:SHORTLIST]:
-        ends = wins(ex, ctx, cand, pace, human_left, keep, robot_left)
+        ends = wins(ex, ctx, cand, pace, human_left, keep, robot_left, WIN)
         if ends is not None and (picked is None or sum(ends) < picked[0] - _EPS):
             picked = (sum(ends), cand)
     if picked is not None:
@@ -205,20 +209,11 @@ def reorder(ex: Execution, ctx: Context, pace: float, human_left: float, robot_l
 
 
 def failure_ends(ex: Execution, ctx: Context, s: Schedule, pace: float, human_left: float,
-                 robot_left: float) -> dict[str, float]:
-    """For each robot task still to start that the human could take over: when the job would
-    end at the earliest if it failed at its end and the human then did it (at their pace), at
-    nominal (a task waiting for ever: inf)."""
+                 robot_left: float, after: dict[str, float]) -> dict[str, float]:
+    """For each robot task still to start that the human could take over, the job's end if
+    it failed at its end (failure.py), at nominal (a task waiting for ever: inf)."""
+    human, robot = agent_orders(ex, s)
     end = estimated_ends(ex, ctx, s, pace, human_left, 0, robot_left)
     if end is None:
-        return {t: math.inf for t in _hand_over(ex, ctx, s)}
-    return _failures(ex, ctx, s, pace, end)
-
-
-def _hand_over(ex: Execution, ctx: Context, s: Schedule) -> list[str]:
-    return [t for t in agent_orders(ex, s)[1] if t != ex.robot and ctx.able(Agent.HUMAN, t)]
-
-
-def _failures(ex: Execution, ctx: Context, s: Schedule, pace: float, end: dict[str, float]
-              ) -> dict[str, float]:
-    return {t: end[t] + ctx.human_time[t] * pace for t in _hand_over(ex, ctx, s)}
+        return {t: math.inf for t in hand_over(ex, ctx, robot)}
+    return failure.failure_ends(ex, ctx, human, robot, pace, end, after)
