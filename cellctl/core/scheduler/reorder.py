@@ -35,6 +35,7 @@ from collections.abc import Sequence
 from dataclasses import replace
 
 from cellctl.core.model import Agent
+from cellctl.core.scheduler import failure
 from cellctl.core.scheduler.critical import (
     DRAWS,
     agent_orders,
@@ -43,7 +44,6 @@ from cellctl.core.scheduler.critical import (
     estimated_ends,
     wins,
 )
-from cellctl.core.scheduler import failure
 from cellctl.core.scheduler.execution import Context, Execution
 from cellctl.core.scheduler.failure import hand_over
 from cellctl.core.scheduler.schedule import Schedule
