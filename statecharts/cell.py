@@ -105,6 +105,8 @@ class CellChart(Holds, JobQuality, Resume, CellView, Chart):
         self.rest_reason = ""
         self.started: dict[str, float] = {}
         self.work: list[HumanWork] = []
+        self.robot_work: list[tuple[str, float]] = []  # the robot's done tasks and times
+        self.robot_started: dict[str, float] = {}
         self.fault_reason: str | None = None
         self.under_way = False  # a job started and its quality not yet folded in
         self.holds: set[str] = set()  # why the job is paused: interrupted | panel | stop
@@ -143,6 +145,7 @@ class CellChart(Holds, JobQuality, Resume, CellView, Chart):
         plan: Plan = event.kwargs["plan"]
         self.plan = plan
         self.t0, self.started, self.work = self.now, {}, []
+        self.robot_work, self.robot_started = [], {}
         self.emit(JobStarted(plan.job, self.position + 1, plan, self.now))
         self._record_fault(self._no_plan(plan), None)
 
@@ -154,6 +157,7 @@ class CellChart(Holds, JobQuality, Resume, CellView, Chart):
         self.t0 = self.now
         self.level = 0
         self.started, self.work = {}, []
+        self.robot_work, self.robot_started = [], {}
         self.under_way = True
         self.emit(JobStarted(plan.job, self.position + 1, plan, self.now))
         self._step(ScanInputs(hold=self._hold_at_start()))
@@ -179,7 +183,8 @@ class CellChart(Holds, JobQuality, Resume, CellView, Chart):
 
     def _step(self, inp: ScanInputs) -> None:
         assert self.ex is not None and self.ctx is not None
-        self.ex, actions = step(self.ex, self.ctx, replace(inp, human_pace=self._pace()),
+        self.ex, actions = step(self.ex, self.ctx, replace(inp, human_pace=self._pace(),
+                                                           robot_pace=self._robot_pace(inp)),
                                 reschedule_on=self.reschedule, policy=self.policy)
         for a in actions:
             self._act(a)
@@ -189,6 +194,16 @@ class CellChart(Holds, JobQuality, Resume, CellView, Chart):
         assert self.ctx is not None
         nominal = sum(self.ctx.human_time.get(w.task, 0.0) for w in self.work)
         return sum(w.duration for w in self.work) / nominal if nominal > 0 else 1.0
+
+    def _robot_pace(self, inp: ScanInputs) -> float:
+        """Real over nominal time of the robot's tasks done in this job, this scan's included
+        (the order is decided in the scan its task ends in; 1 before any)."""
+        assert self.ctx is not None
+        done = self.robot_work + [
+            (m.task, m.time - self.robot_started[m.task]) for m in inp.messages
+            if m.source is Agent.ROBOT and m.kind == "done" and m.task in self.robot_started]
+        nominal = sum(self.ctx.robot_time.get(t, 0.0) for t, _ in done)
+        return sum(d for _, d in done) / nominal if nominal > 0 else 1.0
 
     def _act(self, a: Any) -> None:
         """A loop decision becomes a trigger (queued behind this step); the rest is relayed."""
@@ -207,11 +222,17 @@ class CellChart(Holds, JobQuality, Resume, CellView, Chart):
             start = self.started.pop(a.task, self.now)
             self.work.append(HumanWork(a.task or "", a.message.time - start))
             self.emit(Directive(Finish(a.task or "", a.message.time, self.level)))
+        if a.accepted and a.message.kind == "done" and a.message.source is Agent.ROBOT:
+            start = self.robot_started.pop(a.task or "", None)
+            if start is not None:
+                self.robot_work.append((a.task or "", a.message.time - start))
 
     def _assign(self, a: ex_.Assign) -> None:
         self.task, self.agent = a.task, a.agent.value
         if a.agent is Agent.HUMAN:
             self.started[a.task] = self.now
+        else:
+            self.robot_started[a.task] = self.now
         self.emit(Directive(a))
 
     def _withdraw(self, a: ex_.Withdraw) -> None:

@@ -30,6 +30,8 @@ class Resume:
     t0: float
     started: dict[str, float]
     work: list[HumanWork]
+    robot_work: list[tuple[str, float]]
+    robot_started: dict[str, float]
     under_way: bool
     _log: Any  # the chart's, as are `context`, `emit`, `_step`
 
@@ -44,6 +46,7 @@ class Resume:
         self.ex = k["execution"]
         self.t0, self.level = k["t0"], self.ex.level
         self.started, self.work = dict(k["started"]), list(k["work"])
+        self.robot_work, self.robot_started = [], {}  # the robot's pace starts again
         self.under_way = True
         self._log.info("job resumed", finished=sorted(self.ex.finished), **self.context())
         self.emit(JobStarted(self.plan.job, self.position + 1, self.plan, self.t0))

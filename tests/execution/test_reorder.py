@@ -22,6 +22,7 @@ import pytest
 
 from cellctl.core.cellfile import parse_cell
 from cellctl.core.model import Agent, SchedulerConfig
+from cellctl.core.scenario import Scenario
 from cellctl.core.scheduler.critical import DRAWS, estimated_end
 from cellctl.core.scheduler.dynamic import ScanInputs, step
 from cellctl.core.scheduler.execution import Assign, Context, Execution
@@ -121,3 +122,53 @@ def test_a_job_with_more_tasks_left_than_the_cap_keeps_its_orders():
     ctx, ex = padded(REORDER_MAX_TASKS - 3)  # at the cap
     new, _ = step(ex, ctx, ScanInputs(), policy=policy)
     assert new.human == "B"
+
+
+def test_a_slower_robot_is_estimated_at_its_pace():
+    """The human has H in hand (5 s left), then K (30 s); the robot's W (10 s) waits for H, its
+    L (10 s) for nothing. At nominal both orders end with K at 35 s, so the robot keeps W
+    first and waits. At twice its nominal times (its pace so far in the job) W first ends at
+    5 + 20 + 20 = 45, L first at 20 + 20 = 40: the robot starts L."""
+    ctx = Context(job="J", tasks=frozenset({"H", "K", "W", "L"}), preds={"W": frozenset({"H"})},
+                  human_time={"H": 20.0, "K": 30.0}, robot_time={"W": 10.0, "L": 10.0})
+    ex = Execution(schedule=from_lists([["K"]], [["W", "L"]]), human="H")
+    policy = SchedulerConfig("fill", True)
+    for pace, robot in ((1.0, None), (1.01, None), (2.0, "L")):  # 1 % is the scan's grid
+        new, actions = step(ex, ctx, ScanInputs(human_estimate=("H", 5.0), robot_pace=pace),
+                            policy=policy)
+        assert new.robot == robot, pace
+        assert (Assign(Agent.ROBOT, "L", 0) in actions) is (robot == "L")
+
+
+PACE_CELL = {
+    "cell": {"name": "robot-pace", "scan_period_ms": 10},
+    "tasks": {
+        "R0": {"robot": {"time": 5, "cost": 0.1}, "human": {"able": False}},
+        "H": {"robot": {"able": False}, "human": {"time": 14, "cost": 0.4}},
+        "K": {"robot": {"able": False}, "human": {"time": 30, "cost": 0.4}},
+        "W": {"robot": {"time": 10, "cost": 0.1}, "human": {"able": False}, "after": ["H"]},
+        "L": {"robot": {"time": 10, "cost": 0.1}, "human": {"able": False}},
+    },
+    "jobs": {"J": {"tasks": ["R0", "H", "K", "W", "L"]}},
+    "shift": {"jobs": ["J"]},
+}
+
+
+@pytest.mark.parametrize("factor, makespan", [(1.0, 44.0), (2.0, 50.0)])
+def test_the_robot_pace_is_learnt_from_its_done_tasks(plan_of, factor, makespan):
+    """The plan: the human H (14 s) then K (30 s); the robot R0, W (after H), L. At nominal
+    robot times R0 ends at 5 and the robot waits for H: W 14-24, L 24-34, K ends the job at 44
+    whichever goes first. At twice nominal R0 ends at 10 (pace 2): W first would end at
+    14 + 20 + 20 = 54, L first L 10-30, W 30-50: the job ends at 50."""
+    cell = parse_cell(PACE_CELL)
+    sc = Scenario(seed=0, human_durations={"H": 14.0, "K": 30.0},
+                  robot_durations={t: factor * cell.tasks[t].time(Agent.ROBOT)
+                                   for t in ("R0", "W", "L")})
+    run = simulate(cell, sc, planner=fixed_planner({"J": plan_of(cell, "J", [["H", "K"]],
+                                                                 [["R0", "W", "L"]])}))
+    assert run.ok
+    (job,) = run.result["jobs"]
+    assert job["makespan"] == pytest.approx(makespan, abs=0.1)
+    robot = [e["task"] for e in sorted(job["timeline"], key=lambda e: e["start"])
+             if e["agent"] == "robot"]
+    assert robot == (["R0", "W", "L"] if factor == 1.0 else ["R0", "L", "W"])

@@ -18,7 +18,10 @@ draws random/slow shifts 3 % longer); of those, the earliest on the draws' sum. 
 the human still works in the level: a human done with it would wait at the barrier for the
 moved task whenever the look-ahead's guard holds them. The decision is taken again only
 when a task ends, starts or moves (dynamic.py keeps the state it was taken in), not on every
-scan's new estimate. The human's order is never touched (§3.3). `fill` then runs ready tasks
+scan's new estimate. Nor when a robot task the human could take over would, failing at its
+end, cost the job more than the move saves (failure.py: the paper cell's robot shifts, seed
+5 shift 16, moved a 22-s task before the one the human was then handed at its end, +3.3 %
+against plain). The human's order is never touched (§3.3). `fill` then runs ready tasks
 that fit before it if it still waits for the human.
 """
 

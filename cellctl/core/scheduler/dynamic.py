@@ -53,6 +53,7 @@ class ScanInputs:
     hold: bool = False  # paused: finish what is in hand, start nothing new, move nothing
     pause_at_boundary: bool = False  # finish this level, start nothing of the next (panel lost)
     human_pace: float = 1.0  # real / nominal time of the human's tasks finished in the job
+    robot_pace: float = 1.0  # … and of the robot's tasks done in the job
 
 
 PAPER = SchedulerConfig("paper", False)  # Alg. 2 as printed (the default is the study's)
@@ -184,7 +185,8 @@ def _critical(ex: Execution, ctx: Context, inp: ScanInputs, actions: list[Action
     if ex.decided == key:
         return ex  # nothing ended or moved since: the same answer (and 17 estimates saved)
     lo, hi = PACE_LIMITS
-    new = critical_first(ex, ctx, min(hi, max(lo, inp.human_pace)), _in_hand_left(ex, ctx, inp))
+    new = critical_first(ex, _at_robot_pace(ctx, inp), min(hi, max(lo, inp.human_pace)),
+                         _in_hand_left(ex, ctx, inp))
     if new is ex:
         return replace(ex, decided=key)
     before = set(ex.schedule.level(Agent.ROBOT, ex.level))
@@ -206,7 +208,8 @@ def _reorder(ex: Execution, ctx: Context, inp: ScanInputs, robot_ready: bool,
         return replace(ex, decided_orders=key)  # the search would not fit in a scan
     lo, hi = PACE_LIMITS
     rem = _robot_in_hand_left(ex, inp, robot_ready) if ex.robot is not None else 0.0
-    new = reorder(ex, ctx, min(hi, max(lo, inp.human_pace)), _in_hand_left(ex, ctx, inp), rem)
+    new = reorder(ex, _at_robot_pace(ctx, inp), min(hi, max(lo, inp.human_pace)),
+                  _in_hand_left(ex, ctx, inp), rem)
     if new is ex:
         return replace(ex, decided_orders=key)
     known = dict(ex.plan_levels)
@@ -220,6 +223,20 @@ def _reorder(ex: Execution, ctx: Context, inp: ScanInputs, robot_ready: bool,
         else:
             ex = _went(ex, moved, agent, "reorder", actions)
     return ex
+
+
+ROBOT_PACE_BAND = 0.02  # a robot pace this close to 1 is the scan's grid (50 ms on 5 s), not
+# a slower robot: the nominal times stand
+
+
+def _at_robot_pace(ctx: Context, inp: ScanInputs) -> Context:
+    """The job's context with the robot's times at its pace so far in the job (the default's
+    estimates: a robot slower than nominal makes its own chain the job's end sooner)."""
+    lo, hi = PACE_LIMITS
+    pace = min(hi, max(lo, inp.robot_pace))
+    if abs(pace - 1.0) < ROBOT_PACE_BAND:
+        return ctx
+    return replace(ctx, robot_time={t: v * pace for t, v in ctx.robot_time.items()})
 
 
 def _tasks_left(ex: Execution) -> int:

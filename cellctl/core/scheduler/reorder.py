@@ -8,23 +8,24 @@ whose successor the robot could do at any time (measured, random/slow seed 1 shi
 141.8 s, the plan's orders without barriers 141.8 s, the clairvoyant limit 130.0 s; these
 orders 130.1 s). So when an agent is free and something ended, started or moved since the
 last look, the rest of the job is list-scheduled at the estimated times — the human's task in
-hand by monitorH, their later tasks at the pace kept so far in the job, the robot's at
-nominal, its task in hand by what is left of it — under a few priorities (the longest chain
-over the precedences; that plus the other agent's chain it frees; the chain after the task,
-shorter tasks first) and seeded perturbations of the first two. Of the orders that end
-earliest at nominal times and in which no robot task the human could take over would, failing
-at its end, end the job later than in the current orders (or than they end), the one with the
-least sum over the draws critical.py weighs replaces both agents' orders if it ends no later
-on any draw and earlier on three in four of them (a change only the point estimate favours is
-not made). Where none ends earlier but a robot order ends no later on every draw, the one in
-which such a failure would end the job soonest (the latest, then the sum over those tasks) is
-taken, the human's order kept: a failure or overrun found early is absorbed while the
-operator has slack (measured, cell/robot seed 2: four shifts 7-17 s shorter, each within
-0.3 s of its limit; a random/robot shift whose task the human needs 49 s for, against the
-robot's 5, stays early in the robot's order: 120.1 s against plain 144.0, limit 119.9). The
-human's new order is what the display shows next; a task still starts only once its
-predecessors are finished, so a wrong estimate can make an agent wait, never break a
-precedence.
+hand by monitorH, their later tasks at the pace kept so far in the job, the robot's at its
+own pace so far (dynamic.py), its task in hand by what is left of it — under a few priorities
+(the longest chain over the precedences; that plus the other agent's chain it frees; the chain
+after the task, shorter tasks first) and seeded perturbations of the first two. Of the orders
+that end earliest at nominal times and in which a robot task the human could take over would,
+failing at its end, not cost the job more than the change saves (failure.py), the one with
+the least sum over the draws critical.py weighs replaces both agents' orders if it ends no
+later on any draw (a change only the point estimate favours is not made; asking it to end
+earlier on three in four draws as well refused orders that save 11 s wherever the operator's
+own chain does not end the job: random/spread seed 3 shift 14). Where none ends earlier but
+a robot order ends no later on every draw, the one in which such a failure would end the job
+soonest (the latest, then the sum over those tasks) is taken, the human's order kept: a
+failure or overrun found early is absorbed while the operator has slack (measured, cell/robot
+seed 2: four shifts 7-17 s shorter, each within 0.3 s of its limit; a random/robot shift
+whose task the human needs 49 s for, against the robot's 5, stays early in the robot's
+order: 120.1 s against plain 144.0, limit 119.9). The human's new order is what the display
+shows next; a task still starts only once its predecessors are finished, so a wrong estimate
+can make an agent wait, never break a precedence.
 """
 
 from __future__ import annotations
