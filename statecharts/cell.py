@@ -107,6 +107,7 @@ class CellChart(Holds, JobQuality, Resume, CellView, Chart):
         self.work: list[HumanWork] = []
         self.robot_work: list[tuple[str, float]] = []  # the robot's done tasks and times
         self.robot_started: dict[str, float] = {}
+        self.robot_held = 0.0  # stop time within the robot's task in hand (this scan's)
         self.fault_reason: str | None = None
         self.under_way = False  # a job started and its quality not yet folded in
         self.holds: set[str] = set()  # why the job is paused: interrupted | panel | stop
@@ -198,10 +199,12 @@ class CellChart(Holds, JobQuality, Resume, CellView, Chart):
     def _robot_pace(self, inp: ScanInputs) -> float:
         """Real over nominal time of the robot's tasks done in this job, this scan's included
         (the order is decided in the scan its task ends in; 1 before any)."""
-        assert self.ctx is not None
-        done = self.robot_work + [
-            (m.task, m.time - self.robot_started[m.task]) for m in inp.messages
-            if m.source is Agent.ROBOT and m.kind == "done" and m.task in self.robot_started]
+        assert self.ctx is not None and self.ex is not None
+        self.robot_held = inp.robot_held
+        ending = {m.task: m.time - self.robot_started[m.task] - inp.robot_held
+                  for m in inp.messages if m.source is Agent.ROBOT and m.kind == "done"
+                  and m.task == self.ex.robot and m.task in self.robot_started}
+        done = self.robot_work + list(ending.items())
         nominal = sum(self.ctx.robot_time.get(t, 0.0) for t, _ in done)
         return sum(d for _, d in done) / nominal if nominal > 0 else 1.0
 
@@ -224,8 +227,8 @@ class CellChart(Holds, JobQuality, Resume, CellView, Chart):
             self.emit(Directive(Finish(a.task or "", a.message.time, self.level)))
         if a.accepted and a.message.kind == "done" and a.message.source is Agent.ROBOT:
             start = self.robot_started.pop(a.task or "", None)
-            if start is not None:
-                self.robot_work.append((a.task or "", a.message.time - start))
+            if start is not None:  # a protective stop's time is not the robot's pace
+                self.robot_work.append((a.task or "", a.message.time - start - self.robot_held))
 
     def _assign(self, a: ex_.Assign) -> None:
         self.task, self.agent = a.task, a.agent.value

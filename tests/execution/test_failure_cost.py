@@ -83,8 +83,8 @@ def test_an_order_whose_failure_costs_more_than_it_saves_is_refused():
 
 def test_safe_weighs_the_failure_against_the_saving():
     # loss 3.5 against 6.5 saved: safe; 9 against 1: not (failure.ODDS is below 9)
-    assert failure.safe({"W": 55.0}, {"W": 36.5}, 51.5, 45.0)
-    assert failure.ODDS < 9 and not failure.safe({"W": 55.0}, {"W": 31.0}, 46.0, 45.0)
+    assert failure.safe({"W": 55.0}, {"W": 51.5}, 51.5, 45.0)
+    assert failure.ODDS < 9 and not failure.safe({"W": 55.0}, {"W": 46.0}, 46.0, 45.0)
     # a failure that ends no later than the current orders would costs nothing
     assert failure.safe({"W": 51.5}, {"W": 30.0}, 51.5, 51.0)
     # the cost is counted from the current orders' own failure end where that is later

@@ -125,15 +125,17 @@ def test_a_job_with_more_tasks_left_than_the_cap_keeps_its_orders():
 
 
 def test_a_slower_robot_is_estimated_at_its_pace():
-    """The human has H in hand (5 s left), then K (30 s); the robot's W (10 s) waits for H, its
-    L (10 s) for nothing. At nominal both orders end with K at 35 s, so the robot keeps W
-    first and waits. At twice its nominal times (its pace so far in the job) W first ends at
-    5 + 20 + 20 = 45, L first at 20 + 20 = 40: the robot starts L."""
+    """The human has H in hand (5 s left), then K (20 s); the robot's W (10 s) waits for H, its
+    L (10 s) for nothing. At nominal both orders end at 25 s (K; W 5-15, L 15-25), so the
+    robot keeps W first and waits. At twice its nominal times (its pace so far in the job) W
+    first ends at 5 + 20 + 20 = 45, L first at 20 + 20 = 40: the robot starts L. At 1.01, W
+    first would end at 25.2 and L first at 25 — but 1 % is the scan's grid, not a slower robot:
+    the order stays."""
     ctx = Context(job="J", tasks=frozenset({"H", "K", "W", "L"}), preds={"W": frozenset({"H"})},
-                  human_time={"H": 20.0, "K": 30.0}, robot_time={"W": 10.0, "L": 10.0})
+                  human_time={"H": 20.0, "K": 20.0}, robot_time={"W": 10.0, "L": 10.0})
     ex = Execution(schedule=from_lists([["K"]], [["W", "L"]]), human="H")
     policy = SchedulerConfig("fill", True)
-    for pace, robot in ((1.0, None), (1.01, None), (2.0, "L")):  # 1 % is the scan's grid
+    for pace, robot in ((1.0, None), (1.01, None), (2.0, "L")):
         new, actions = step(ex, ctx, ScanInputs(human_estimate=("H", 5.0), robot_pace=pace),
                             policy=policy)
         assert new.robot == robot, pace

@@ -2,27 +2,27 @@
 look-ahead).
 
 With both barriers gone (`reschedule = "fill"`, `lookahead = true`) the levels no longer pace
-the job; the longest chain of work still to do does, and the plan's robot order need not
-serve it: the MILP balances levels, it does not see the chain through the barrier (measured,
-random/robot: the robot doing a long task of level 3 while the human waits for its 8-s task
-of level 4). So when the robot is free, each of its tasks still to start, in any level, whose
-missing predecessors are only in the human's hands, is tried first: the job's end is
-estimated with each agent in its order and no barrier (the human's task in hand by monitorH,
-their later tasks at the pace kept so far in the job, the robot's at nominal), on the nominal
+the job; the longest chain of work still to do does, and the plan's robot order need not serve
+it: the MILP balances levels, it does not see the chain through the barrier (measured,
+random/robot: the robot doing a long task of level 3 while the human waits for its 8-s task of
+level 4). So when the robot is free, each of its tasks still to start, in any level, whose
+missing predecessors are only in the human's hands, is tried first: the job's end is estimated
+with each agent in its order and no barrier (the human's task in hand by monitorH, their later
+tasks at the pace kept so far in the job, the robot's at its own, dynamic.py), on the nominal
 times and on DRAWS − 1 seeded lognormal draws of every task's time. A task goes first only if
 the job then ends earlier at nominal times than in the robot's order, no later on any draw and
 earlier on three in four of them (so at nominal times a job never ends later than going ahead
 in the plan's order, and a move that only nominal times favour is not made: measured, moves
 taken on nominal times alone made a random/robot shift 6 % longer than plain, and on half the
-draws random/slow shifts 3 % longer); of those, the earliest on the draws' sum. Only while
-the human still works in the level: a human done with it would wait at the barrier for the
-moved task whenever the look-ahead's guard holds them. The decision is taken again only
-when a task ends, starts or moves (dynamic.py keeps the state it was taken in), not on every
-scan's new estimate. Nor when a robot task the human could take over would, failing at its
-end, cost the job more than the move saves (failure.py: the paper cell's robot shifts, seed
-5 shift 16, moved a 22-s task before the one the human was then handed at its end, +3.3 %
-against plain). The human's order is never touched (§3.3). `fill` then runs ready tasks
-that fit before it if it still waits for the human.
+draws random/slow shifts 3 % longer); of those, the earliest on the draws' sum. Only while the
+human still works in the level: a human done with it would wait at the barrier for the moved
+task whenever the look-ahead's guard holds them. The decision is taken again only when a task
+ends, starts or moves (dynamic.py keeps the state it was taken in), not on every scan's new
+estimate. Nor when a robot task the human could take over would, failing at its end, cost the
+job more than the move saves (failure.py: the paper cell's robot shifts, seed 5 shift 16, moved
+a 22-s task before the one the human was then handed at its end, +3.3 % against plain). The
+human's order is never touched (§3.3). `fill` then runs ready tasks that fit before it if it
+still waits for the human.
 """
 
 from __future__ import annotations
@@ -167,12 +167,11 @@ def critical_first(ex: Execution, ctx: Context, pace: float, human_left: float) 
             if (t,) == first or ctx.preds.get(t, frozenset()) & waiting:
                 continue  # already first, or waits for the robot's own work
             moved = _to_front(s, ex.level, li, t)
-            fails = _failure_ends(ex, ctx, moved, pace, human_left, after)
             ends = []
             for d in range(DRAWS):  # earlier at nominal, never later on a draw
                 e = estimated_end(ex, ctx, moved, pace, human_left, d)
-                if e > keep[d] - (_EPS if d == 0 else -_EPS) or (
-                        d == 0 and not failure.safe(fails, now, keep[0], e)):
+                if e > keep[d] - (_EPS if d == 0 else -_EPS) or (d == 0 and not failure.safe(
+                        _failure_ends(ex, ctx, moved, pace, human_left, after), now, keep[0], e)):
                     break
                 ends.append(e)
             else:

@@ -53,7 +53,8 @@ class ScanInputs:
     hold: bool = False  # paused: finish what is in hand, start nothing new, move nothing
     pause_at_boundary: bool = False  # finish this level, start nothing of the next (panel lost)
     human_pace: float = 1.0  # real / nominal time of the human's tasks finished in the job
-    robot_pace: float = 1.0  # … and of the robot's tasks done in the job
+    robot_pace: float = 1.0  # … and of the robot's done since the job (re)started
+    robot_held: float = 0.0  # s of protective stop within the robot's task in hand
 
 
 PAPER = SchedulerConfig("paper", False)  # Alg. 2 as printed (the default is the study's)
@@ -225,13 +226,14 @@ def _reorder(ex: Execution, ctx: Context, inp: ScanInputs, robot_ready: bool,
     return ex
 
 
-ROBOT_PACE_BAND = 0.02  # a robot pace this close to 1 is the scan's grid (50 ms on 5 s), not
-# a slower robot: the nominal times stand
+ROBOT_PACE_BAND = 0.02  # a robot pace this close to 1 is the scan's grid (the study's 50-ms
+# scan at a 5-s task's start and at its end), not a slower robot: the nominal times stand
 
 
 def _at_robot_pace(ctx: Context, inp: ScanInputs) -> Context:
-    """The job's context with the robot's times at its pace so far in the job (the default's
-    estimates: a robot slower than nominal makes its own chain the job's end sooner)."""
+    """The job's context with the robot's times at its pace so far in the job, for the
+    default's orders (reorder.py, critical.py: a robot slower than nominal makes its own chain
+    the job's end sooner); the look-ahead's and fill's checks keep the nominal times."""
     lo, hi = PACE_LIMITS
     pace = min(hi, max(lo, inp.robot_pace))
     if abs(pace - 1.0) < ROBOT_PACE_BAND:

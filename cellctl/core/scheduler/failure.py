@@ -1,20 +1,20 @@
-"""What a robot failure would cost the job under given orders (DESIGN §3.4, beyond: the
-default policy's orders, reorder.py and critical.py).
+"""What a robot failure would cost the job under given orders (DESIGN §3.4, beyond: the default
+policy's orders, reorder.py and critical.py).
 
 A robot task the human could take over may fail (the study's random/robot family: one in
-seven); it then goes to the front of the human's level (communication.py). The job's end
-under such a failure at the task's end is estimated from the orders' estimated ends: the
-human does the task once the task they have in hand then is done, and the longest chain of
-its successors follows; what of its time the human's idle time after the failure cannot
-absorb pushes their later work back; and the job ends no sooner than without the failure.
+seven); it then goes to the front of the human's level (communication.py). The job's end under
+such a failure at the task's end is estimated from the orders' estimated ends: the human does
+the task once the task they have in hand then is done, and the longest chain of its successors
+follows; what of its time the human's idle time after the failure cannot absorb pushes their
+later work back; and the job ends no sooner than without the failure.
 
 An order change is safe when no such failure would end the job later, against the current
-orders' own failure end (or their end), by ODDS times what the change saves without one (a
-risk-neutral choice for a failure in one task of three). The rule before, a veto of any
-failure that ended after the current orders do, kept a robot waiting 12 s for a slow
-operator's task rather than doing a 30-s task first (random/spread seed 3 shift 14: plain
-107.5 s, the default 110.4 s; with this rule 98.0 s, the clairvoyant limit). Measured by
-`cellctl study` over seeds 0-11 (the paper's cell, rest "real"): at ODDS 1 the paper cell's
+orders' own failure end (or their end), by ODDS times what the change saves without one
+(risk-neutral if one such task in three failed: cautious against the study's one in seven). The
+rule before, a veto of any failure that ended after the current orders do, kept a robot waiting
+12 s for a slow operator's task rather than doing a 30-s task first (random/spread seed 3 shift
+14: plain 107.5 s, the default 110.4 s; with this rule 98.0 s, the clairvoyant limit). Measured
+by `cellctl study` over seeds 0-11 (the paper's cell, rest "real"): at ODDS 1 the paper cell's
 delegation shifts close 81 % of the limit's gap, at 2 90 %, at 4 96 %, but at 4 three
 cell/robot groups have a shift more than 2 % longer than plain, at 1 and 2 none.
 """

@@ -188,9 +188,8 @@ def reorder(ex: Execution, ctx: Context, pace: float, human_left: float, robot_l
         else:
             f = fails.values()
             hedges.append(((max(f, default=0.0), sum(f)), cand))
-    # of the earliest few at nominal in which no robot task's failure would end the job later
-    # than in the current orders (or than they end), the one that wins on the draws with the
-    # least sum
+    # of the earliest few at nominal in which no robot task's failure would cost the job more
+    # than the change saves (failure.py), the one that wins on the draws with the least sum
     safe = [(e, c) for e, c, fails in earlier if failure.safe(fails, now, keep[0], e)]
     picked: tuple[float, Schedule] | None = None
     for _, cand in sorted(safe, key=lambda x: x[0])[:SHORTLIST]:

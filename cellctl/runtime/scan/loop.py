@@ -284,7 +284,8 @@ class ScanRunner:
             rem = robot_remaining(nominal, now - start - self.stops.held, stopped=stopped)
         self.estimate, self.robot_left = est, rem
         return ScanInputs(messages=tuple(notes), robot_ready=self.robot.ready,
-                          human_estimate=est, robot_remaining=rem)
+                          human_estimate=est, robot_remaining=rem,
+                          robot_held=self.stops.held if r is not None else 0.0)
 
     def _level(self) -> int | None:
         return self.cellchart.level
