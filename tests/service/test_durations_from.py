@@ -5,6 +5,7 @@ fitted means are within 5 % of them, and the study's shifts draw those times."""
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 import tomllib
@@ -72,7 +73,10 @@ def test_fits_from_a_run_journal_match_the_scenarios_human_times(tmp_path: Path)
     assert (tmp_path / "study" / "study_fits.png").is_file()
     (line,) = (tmp_path / "study" / "shifts.jsonl").read_text().splitlines()
     drawn = json.loads(line)["scenario"]["human"]["durations"]
-    assert abs(drawn["H1"] - H1) <= 0.05 * H1
+    # a draw from the fit: within three of its sigmas of its log-mean (the samples' spread is
+    # the panel's wall-clock lag at SPEED, larger on a loaded machine), and the fit is tight
+    assert f["sigma"] <= 0.25, f
+    assert abs(math.log(drawn["H1"]) - f["mu"]) <= 3 * f["sigma"] + 1e-3, (drawn, f)
     # a journal of another cell is skipped with a note; with no fit the nominal model stays
     other = parse_cell(tomllib.loads(CELL.replace("fit-cell", "other-cell")))
     samples, notes = journal_samples(other, [journal])
