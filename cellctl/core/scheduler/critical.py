@@ -155,7 +155,7 @@ def critical_first(ex: Execution, ctx: Context, pace: float, human_left: float) 
     tail = chain_tails(ex, ctx, pace)
     keep = [estimated_end(ex, ctx, s, pace, human_left, k) for k in range(DRAWS)]
     after = _after(ex, ctx, pace)
-    now = _failure_ends(ex, ctx, s, pace, human_left, after)
+    now = failure_ends(ex, ctx, s, pace, human_left, None, after)
     in_hand = [t for t in (ex.human, ex.robot) if t is not None]
     first = s.level(Agent.ROBOT, ex.level)[:1]
     best: tuple[float, float, int] | None = None
@@ -171,7 +171,8 @@ def critical_first(ex: Execution, ctx: Context, pace: float, human_left: float) 
             for d in range(DRAWS):  # earlier at nominal, never later on a draw
                 e = estimated_end(ex, ctx, moved, pace, human_left, d)
                 if e > keep[d] - (_EPS if d == 0 else -_EPS) or (d == 0 and not failure.safe(
-                        _failure_ends(ex, ctx, moved, pace, human_left, after), now, keep[0], e)):
+                        failure_ends(ex, ctx, moved, pace, human_left, None, after), now,
+                        keep[0], e)):
                     break
                 ends.append(e)
             else:
@@ -193,9 +194,11 @@ def _after(ex: Execution, ctx: Context, pace: float) -> dict[str, float]:
     return {t: v - own.get(t, 0.0) for t, v in tail.items()}
 
 
-def _failure_ends(ex: Execution, ctx: Context, s: Schedule, pace: float, human_left: float,
-                  after: dict[str, float]) -> dict[str, float]:
-    end = estimated_ends(ex, ctx, s, pace, human_left)
+def failure_ends(ex: Execution, ctx: Context, s: Schedule, pace: float, human_left: float,
+                 robot_left: float | None, after: dict[str, float]) -> dict[str, float]:
+    """For each robot task still to start that the human could take over, the job's end if
+    it failed at its end (failure.py), at nominal (a task waiting for ever: inf)."""
+    end = estimated_ends(ex, ctx, s, pace, human_left, 0, robot_left)
     human, robot = agent_orders(ex, s)
     if end is None:
         return {t: math.inf for t in failure.hand_over(ex, ctx, robot)}

@@ -43,10 +43,10 @@ from cellctl.core.scheduler.critical import (
     chain_tails,
     estimated_end,
     estimated_ends,
+    failure_ends,
     wins,
 )
 from cellctl.core.scheduler.execution import Context, Execution
-from cellctl.core.scheduler.failure import hand_over
 from cellctl.core.scheduler.schedule import Schedule
 
 TRIES = 24  # perturbed priorities tried besides the two base ones (seeded: same every run)
@@ -206,14 +206,3 @@ def reorder(ex: Execution, ctx: Context, pace: float, human_left: float, robot_l
                for k in range(1, DRAWS)):
             return replace(ex, schedule=cand)
     return ex
-
-
-def failure_ends(ex: Execution, ctx: Context, s: Schedule, pace: float, human_left: float,
-                 robot_left: float, after: dict[str, float]) -> dict[str, float]:
-    """For each robot task still to start that the human could take over, the job's end if
-    it failed at its end (failure.py), at nominal (a task waiting for ever: inf)."""
-    human, robot = agent_orders(ex, s)
-    end = estimated_ends(ex, ctx, s, pace, human_left, 0, robot_left)
-    if end is None:
-        return {t: math.inf for t in hand_over(ex, ctx, robot)}
-    return failure.failure_ends(ex, ctx, human, robot, pace, end, after)
